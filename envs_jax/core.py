@@ -1,0 +1,142 @@
+"""The environment contract shared by every env (SPEC §3).
+
+An environment is a plain Python object holding a frozen config; its methods are pure functions of
+(key, state, action), so they jit and vmap. States are `flax.struct` dataclasses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class HybridAction:
+    """A parametrized action per agent.
+
+    kind:  i32[N]             the discrete kind of each agent
+    param: f32[N, num_kinds]  one continuous parameter per kind; the env uses param[i, kind[i]]
+    """
+
+    kind: jax.Array
+    param: jax.Array
+
+
+class ConfigError(ValueError):
+    """A bad environment name or override; the message is one line naming the valid choices."""
+
+
+def float_dtype():
+    """float64 when `jax_enable_x64` is on, else float32: envs are float64 end to end under x64."""
+    return jax.dtypes.canonicalize_dtype(jnp.float64)
+
+
+def _check_type(name: str, value: Any, annotation: Any) -> Any:
+    """Validate one override against its dataclass annotation and return the coerced value."""
+    origin = typing.get_origin(annotation)
+    if annotation is bool:
+        if isinstance(value, bool):
+            return value
+    elif annotation is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif annotation is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif annotation is str:
+        if isinstance(value, str):
+            return value
+    elif origin is tuple:
+        (elem, *_rest) = typing.get_args(annotation)
+        if isinstance(value, (list, tuple)):
+            return tuple(_check_type(name, v, elem) for v in value)
+    else:  # pragma: no cover - configs only use the types above
+        return value
+    expected = getattr(annotation, "__name__", str(annotation))
+    raise ConfigError(
+        f"override {name}={value!r} has type {type(value).__name__}, expected {expected}"
+    )
+
+
+def apply_overrides(config, overrides: dict[str, Any], what: str):
+    """Return `config` with `overrides` applied; unknown or ill-typed keys raise ConfigError."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    hints = typing.get_type_hints(type(config))
+    unknown = sorted(set(overrides) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"unknown {what} override(s) {', '.join(unknown)}; valid: {', '.join(sorted(fields))}"
+        )
+    checked = {k: _check_type(k, v, hints[k]) for k, v in overrides.items()}
+    new = dataclasses.replace(config, **checked)
+    if hasattr(new, "validate"):
+        new.validate()
+    return new
+
+
+class Environment:
+    """Base class: subclasses set `config` and implement `reset`, `step` and `graph`.
+
+    Attributes every env exposes (SPEC §3): num_agents, obs_dim, num_kinds, param_low, param_high,
+    max_steps, num_neighbors, kind_names, and kind_has_param (bool[num_kinds]: False for kinds
+    that ignore their parameter, e.g. spread's no_action; DQN discretises only the others).
+    """
+
+    name: str
+    config: Any
+    kind_names: tuple[str, ...]
+
+    @property
+    def num_kinds(self) -> int:
+        return len(self.kind_names)
+
+    @property
+    def num_agents(self) -> int:
+        return self.config.num_agents
+
+    @property
+    def max_steps(self) -> int:
+        return self.config.max_steps
+
+    def reset(self, key: jax.Array):  # -> (obs, state)
+        raise NotImplementedError
+
+    def step(self, key: jax.Array, state, action: HybridAction):
+        raise NotImplementedError
+
+    def graph(self, state):  # -> (neighbors i32[N, K], mask bool[N, K])
+        raise NotImplementedError
+
+    def clip_action(self, action: HybridAction) -> tuple[jax.Array, jax.Array]:
+        """Return (kind i32[N], param f[N]): the kind clipped into range and its parameter clipped
+        to [param_low, param_high]. NaN parameters become param_low, ±inf the matching bound."""
+        kind = jnp.clip(jnp.asarray(action.kind).astype(jnp.int32), 0, self.num_kinds - 1)
+        low = jnp.asarray(self.param_low, float_dtype())
+        high = jnp.asarray(self.param_high, float_dtype())
+        param = jnp.asarray(action.param, float_dtype())
+        param = jnp.take_along_axis(param, kind[:, None], axis=1)[:, 0]
+        lo, hi = low[kind], high[kind]
+        param = jnp.where(jnp.isnan(param), lo, param)
+        return kind, jnp.clip(param, lo, hi)
+
+    def sample_action(self, key: jax.Array) -> HybridAction:
+        """A uniformly random hybrid action (kinds uniform, parameters uniform in range)."""
+        k_kind, k_param = jax.random.split(key)
+        n = self.num_agents
+        kind = jax.random.randint(k_kind, (n,), 0, self.num_kinds)
+        param = jax.random.uniform(
+            k_param,
+            (n, self.num_kinds),
+            float_dtype(),
+            jnp.asarray(self.param_low, float_dtype()),
+            jnp.asarray(self.param_high, float_dtype()),
+        )
+        return HybridAction(kind=kind, param=param)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.config})"

@@ -1,0 +1,187 @@
+"""Modified simple spread (paper §4.2, Table 4; SPEC §5.1).
+
+Physics are MPE `simple_spread_v3`'s (reference: the PyPI package mpe2 1.1.1) step for step:
+position moves with the old velocity, the velocity is damped, then force·dt/mass is added; the
+contact force between every pair of agents is a softplus of their penetration. The paper's changes:
+a hybrid action (five kinds, one force magnitude each), an 18-dim local observation with the two
+nearest agents within R_com, and the reward w_base·r_mpe + w_local·(−distance to nearest landmark).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from envs_jax.core import ConfigError, Environment, HybridAction, float_dtype
+from envs_jax.graph import gather_relative, knn_graph, pairwise_sq_dist
+
+KIND_NAMES = ("no_action", "move_left", "move_right", "move_down", "move_up")
+# The unit force direction of each kind: MPE's u = (a2 − a1, a4 − a3) for the action vector with
+# only component `kind` set.
+_DIRECTIONS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], np.float64)
+
+
+@dataclasses.dataclass(frozen=True)
+class SpreadConfig:
+    """Paper Table 4 defaults; MPE constants from mpe2 1.1.1 (`_mpe_utils/core.py`)."""
+
+    num_agents: int = 5  # N
+    num_landmarks: int = 5
+    agent_size: float = 0.05  # R_agent (mpe2 default 0.15)
+    landmark_size: float = 0.1  # R_mark; landmarks never collide, so this only draws them
+    local_ratio: float = 0.2  # weight of MPE's collision term (mpe2 default 0.5)
+    w_base: float = 0.4  # weight of MPE's reward in the paper's mix
+    w_local: float = 0.6  # weight of −(distance to the nearest landmark)
+    comm_radius: float = 0.5  # R_com
+    num_neighbors: int = 2  # K: neighbours in the observation and the graph
+    max_steps: int = 25
+    dt: float = 0.1
+    damping: float = 0.25
+    mass: float = 1.0
+    sensitivity: float = 5.0  # MPE's force per unit action
+    contact_force: float = 100.0
+    contact_margin: float = 1e-3
+    spawn_range: float = 1.0  # agents and landmarks uniform in [−spawn_range, spawn_range]²
+
+    def validate(self) -> None:
+        if self.num_agents < 1 or self.num_landmarks < 1:
+            raise ConfigError("spread needs num_agents >= 1 and num_landmarks >= 1")
+        if self.num_neighbors < 0 or self.max_steps < 1:
+            raise ConfigError("spread needs num_neighbors >= 0 and max_steps >= 1")
+        if not 0.0 <= self.local_ratio <= 1.0:
+            raise ConfigError(f"local_ratio={self.local_ratio} must lie in [0, 1]")
+        if self.contact_margin <= 0 or self.mass <= 0:
+            raise ConfigError("contact_margin and mass must be positive")
+
+
+@struct.dataclass
+class SpreadState:
+    agent_pos: jax.Array  # f[N, 2]
+    agent_vel: jax.Array  # f[N, 2]
+    landmark_pos: jax.Array  # f[L, 2]
+    t: jax.Array  # i32, steps taken this episode
+
+
+class Spread(Environment):
+    """N agents must cover L landmarks without colliding; hybrid action per agent."""
+
+    name = "spread"
+    kind_names = KIND_NAMES
+
+    def __init__(self, config: SpreadConfig | None = None):
+        self.config = config or SpreadConfig()
+        self.config.validate()
+
+    # attributes of the SPEC §3 contract
+    @property
+    def obs_dim(self) -> int:
+        return 4 + 2 * self.config.num_landmarks + 2 * self.config.num_neighbors
+
+    @property
+    def num_neighbors(self) -> int:
+        return self.config.num_neighbors
+
+    @property
+    def param_low(self) -> np.ndarray:
+        return np.zeros(self.num_kinds, np.float32)
+
+    @property
+    def param_high(self) -> np.ndarray:
+        return np.ones(self.num_kinds, np.float32)
+
+    @property
+    def kind_has_param(self) -> np.ndarray:
+        return np.array([False, True, True, True, True])
+
+    # dynamics
+    def reset(self, key: jax.Array):
+        c = self.config
+        k_agent, k_land = jax.random.split(key)
+        dt = float_dtype()
+        r = c.spawn_range
+        state = SpreadState(
+            agent_pos=jax.random.uniform(k_agent, (c.num_agents, 2), dt, -r, r),
+            agent_vel=jnp.zeros((c.num_agents, 2), dt),
+            landmark_pos=jax.random.uniform(k_land, (c.num_landmarks, 2), dt, -r, r),
+            t=jnp.zeros((), jnp.int32),
+        )
+        return self._observe(state, *self.graph(state)), state
+
+    def graph(self, state: SpreadState):
+        return knn_graph(state.agent_pos, self.config.num_neighbors, self.config.comm_radius)
+
+    def action_force(self, action: HybridAction) -> jax.Array:
+        """MPE's action force f[N, 2] = sensitivity · direction(kind) · param (no_action: 0)."""
+        kind, param = self.clip_action(action)
+        direction = jnp.asarray(_DIRECTIONS, float_dtype())[kind]
+        return self.config.sensitivity * direction * param[:, None]
+
+    def contact_forces(self, pos: jax.Array) -> jax.Array:
+        """Sum over all other agents j of MPE's softplus contact force on agent i, f[N, 2]:
+        contact_force · δ/|δ| · k·log(1 + exp(−(|δ| − 2·size)/k)), δ = p_i − p_j."""
+        c = self.config
+        n = pos.shape[0]
+        delta = pos[:, None, :] - pos[None, :, :]
+        dist = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
+        k = c.contact_margin
+        penetration = jnp.logaddexp(0.0, -(dist - 2 * c.agent_size) / k) * k
+        # Coincident agents (|δ| = 0, where MPE divides by zero) and i = j get no force.
+        valid = (dist > 0) & ~jnp.eye(n, dtype=bool)
+        safe = jnp.where(valid, dist, 1.0)
+        scale = jnp.where(valid, c.contact_force * penetration / safe, 0.0)
+        return jnp.sum(scale[..., None] * delta, axis=1)
+
+    def step(self, key: jax.Array, state: SpreadState, action: HybridAction):
+        del key  # deterministic dynamics
+        c = self.config
+        force = self.action_force(action) + self.contact_forces(state.agent_pos)
+        pos = state.agent_pos + state.agent_vel * c.dt
+        vel = state.agent_vel * (1 - c.damping) + force / c.mass * c.dt
+        t = state.t + 1
+        new = state.replace(agent_pos=pos, agent_vel=vel, t=t)
+        mpe, local, collisions = self._rewards(new)
+        reward = c.w_base * mpe + c.w_local * local
+        neighbors, mask = self.graph(new)
+        obs = self._observe(new, neighbors, mask)
+        truncated = t >= c.max_steps
+        terminated = jnp.zeros((), bool)
+        info = {
+            "terminated": terminated,
+            "truncated": truncated,
+            "neighbors": neighbors,
+            "neighbor_mask": mask,
+            "mpe_reward": mpe,
+            "local_reward": local,
+            "collisions": collisions,
+        }
+        return obs, new, reward, terminated | truncated, info
+
+    def _rewards(self, state: SpreadState):
+        """(r_mpe f[N], r_local f[N], collisions i32[N]) on post-step positions."""
+        c = self.config
+        n = c.num_agents
+        d_agents = jnp.sqrt(pairwise_sq_dist(state.agent_pos))
+        collide = (d_agents < 2 * c.agent_size) & ~jnp.eye(n, dtype=bool)
+        collisions = jnp.sum(collide, axis=1)
+        delta = state.agent_pos[:, None, :] - state.landmark_pos[None, :, :]
+        d_land = jnp.sqrt(jnp.sum(delta * delta, axis=-1))  # [N, L]
+        global_term = -jnp.sum(jnp.min(d_land, axis=0))  # each landmark's nearest agent
+        mpe = c.local_ratio * -collisions.astype(d_land.dtype) + (1 - c.local_ratio) * global_term
+        local = -jnp.min(d_land, axis=1)  # the paper's term: distance to my nearest landmark
+        return mpe, local, collisions
+
+    def _observe(self, state: SpreadState, neighbors: jax.Array, mask: jax.Array) -> jax.Array:
+        """f[N, obs_dim]: own velocity, own position, landmarks relative to the agent, then the
+        K nearest agents within R_com relative to the agent (the graph C), nearest first,
+        zero-padded."""
+        pos = state.agent_pos
+        landmarks = state.landmark_pos[None, :, :] - pos[:, None, :]
+        others = gather_relative(pos, neighbors, mask)
+        n = pos.shape[0]
+        return jnp.concatenate(
+            [state.agent_vel, pos, landmarks.reshape(n, -1), others.reshape(n, -1)], axis=1
+        )

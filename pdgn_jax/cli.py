@@ -1,0 +1,71 @@
+"""The `pdgn` command line (also `python -m pdgn_jax`).
+
+Each subcommand lives in its own module and is imported only when it runs, so `pdgn --help` is
+instant. Errors a user can cause (bad env, bad override, missing run directory, …) are raised as
+`UserError`/`ConfigError` and printed as one line with a non-zero exit, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from envs_jax.core import ConfigError
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed as `pdgn: error: <message>`."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of usage + message
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+# name -> (module, help); each module defines add_arguments(parser) and run(args)
+SUBCOMMANDS = {
+    "train": ("pdgn_jax.commands.train", "train an algorithm on an env, seeds vmapped"),
+    "experiment": ("pdgn_jax.commands.experiment", "train every algorithm of a paper table"),
+    "report": ("pdgn_jax.commands.report", "statistical report of an experiment directory"),
+    "render": ("pdgn_jax.commands.render", "animate one greedy evaluation episode of a run"),
+    "envs": ("pdgn_jax.commands.envs", "list the environments and their settings"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pdgn", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        try:
+            importlib.import_module(module).add_arguments(p)
+        except ModuleNotFoundError as e:
+            if e.name != module:
+                raise
+            p.set_defaults(_missing=True)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    if getattr(args, "_missing", False):
+        print(f"pdgn: error: `pdgn {args.command}` is not available yet", file=sys.stderr)
+        return 2
+    try:
+        return importlib.import_module(args._module).run(args) or 0
+    except (UserError, ConfigError) as e:
+        print(f"pdgn: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pdgn: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
