@@ -12,10 +12,9 @@ import importlib
 import sys
 
 from envs_jax.core import ConfigError
+from pdgn_jax.errors import UserError
 
-
-class UserError(Exception):
-    """An error caused by the user's input; printed as `pdgn: error: <message>`."""
+__all__ = ["UserError", "build_parser", "main"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,56 @@
+"""Presets for the modified simple spread (paper §4.2, Table 4 -> Table 5).
+
+`paper` is Table 4 as printed (plus the SPEC's decisions where the paper is silent). The others
+depart from it only to fit a 2-core CPU; each departure is listed where it is made.
+"""
+
+ALGORITHMS = ("pdgn", "pdqn", "dqn")  # the columns of Table 5
+
+PAPER = {
+    "episodes": 5000,
+    "warmup_episodes": 800,
+    "epoch": 5,
+    "batch_size": 512,
+    "buffer_size": 100_000,
+    "lr_critic": 1e-2,
+    "lr_actor": 1e-3,
+    "eps_start": 1.0,
+    "eps_decay": 2e-4,
+    "eps_end": 0.1,
+    "gamma": 0.9,
+    "tau": 0.01,
+    "trr_lambda": 0.03,
+    "n_heads": 8,
+    # §4.2: encoder 18→32→64, conv 64→64 (64 hidden), policy 192→1024→256→5, critic 23→256,128,256→5
+    "encoder_hidden": (32,),
+    "encoder_out": 64,
+    "conv_hidden": 64,
+    "n_conv": 2,
+    "policy_hidden": (1024, 256),
+    "critic_hidden": (256, 128, 256),
+    "env_overrides": {},  # Table 4's env settings are the spread env's defaults
+}
+
+PRESETS = {
+    "paper": PAPER,
+    "smoke": {
+        **PAPER,
+        # seconds, for tests: tiny networks and budget
+        "episodes": 6,
+        "warmup_episodes": 2,
+        "epoch": 2,
+        "batch_size": 8,
+        "buffer_size": 500,
+        "eps_decay": 0.1,
+        "encoder_hidden": (8,),
+        "encoder_out": 8,
+        "conv_hidden": 8,
+        "n_heads": 2,
+        "policy_hidden": (16,),
+        "critic_hidden": (16,),
+        "eval_every": 3,
+        "eval_episodes": 2,
+        "chunk_episodes": 3,
+        "ckpt_every": 3,
+    },
+}

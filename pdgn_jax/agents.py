@@ -1,0 +1,321 @@
+"""The algorithms as configurations of shared parts (SPEC §4).
+
+- `ParamAgent`: P-DGN (relation kernels + TRR), P-DGN-R (λ = 0) and P-DQN (no relation kernels):
+  actor x(o, C; θ) for every kind's parameter, critic Q(o, x; ω) for every kind.
+- `DQNAgent`: parameter-shared DQN over each kind × `dqn_bins` parameter values.
+- `ScriptedAgent`: the classical Olfati–Saber controller of the engagement env (no learning).
+
+Every agent has init(key) -> state, act(state, obs, neighbors, mask, env_state, key, epsilon,
+greedy) -> (HybridAction, action id i32[N]) and update(state, batch, key) -> (state, losses),
+with the same three loss keys (NaN where an algorithm has no such loss).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from envs_jax import HybridAction
+from pdgn_jax.config import TrainConfig
+from pdgn_jax.losses import actor_objective, critic_loss, td_target, trr_loss
+from pdgn_jax.networks import Actor, Critic, QNetwork, neighbourhood, policy
+from pdgn_jax.replay import Transition
+from pdgn_jax.schedules import optimizer, soft_update, step_sizes
+
+NO_LOSS = float("nan")
+
+
+def _losses(critic=NO_LOSS, actor=NO_LOSS, trr=NO_LOSS):
+    return {
+        "critic_loss": jnp.asarray(critic, jnp.float32),
+        "actor_loss": jnp.asarray(actor, jnp.float32),
+        "trr_loss": jnp.asarray(trr, jnp.float32),
+    }
+
+
+def _explore(key, epsilon, greedy_kind, greedy_x, num_kinds, low, high):
+    """ε-greedy per agent: on an ε event the kind is uniform and every parameter uniform in
+    range (SPEC §4)."""
+    k_event, k_kind, k_param = jax.random.split(key, 3)
+    n = greedy_kind.shape[0]
+    event = jax.random.uniform(k_event, (n,)) < epsilon
+    kind = jnp.where(event, jax.random.randint(k_kind, (n,), 0, num_kinds), greedy_kind)
+    x = jnp.where(
+        event[:, None],
+        jax.random.uniform(k_param, greedy_x.shape, greedy_x.dtype, low, high),
+        greedy_x,
+    )
+    return kind, x
+
+
+@struct.dataclass
+class ParamAgentState:
+    actor: dict
+    critic: dict
+    actor_target: dict
+    critic_target: dict
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+    steps: jax.Array  # i32, gradient steps taken
+
+
+class ParamAgent:
+    """P-DGN / P-DGN-R / P-DQN: the actor proposes every kind's parameter, the critic picks the
+    kind by argmax_k Q(o, x)_k (Algorithm 1)."""
+
+    def __init__(self, config: TrainConfig, env):
+        self.config, self.env = config, env
+        self.num_kinds = env.num_kinds
+        self.low = jnp.asarray(env.param_low, jnp.float32)
+        self.high = jnp.asarray(env.param_high, jnp.float32)
+        self.actor = Actor(
+            num_kinds=env.num_kinds,
+            encoder_hidden=config.encoder_hidden,
+            encoder_out=config.encoder_out,
+            n_conv=config.relation_kernels,
+            conv_hidden=config.conv_hidden,
+            heads=config.n_heads,
+            policy_hidden=config.policy_hidden,
+            log_std_min=config.log_std_min,
+            log_std_max=config.log_std_max,
+        )
+        self.critic = Critic(env.num_kinds, config.critic_hidden, config.multipass)
+        critic_lr, actor_lr = step_sizes(config)
+        self.critic_opt, self.actor_opt = optimizer(config, critic_lr), optimizer(config, actor_lr)
+
+    # shapes of one graph, for init
+    def _dummy(self):
+        n, k = self.env.num_agents, self.env.num_neighbors
+        obs = jnp.zeros((n, self.env.obs_dim), jnp.float32)
+        return obs, jnp.zeros((n, k), jnp.int32), jnp.zeros((n, k), bool)
+
+    def init(self, key: jax.Array) -> ParamAgentState:
+        k_actor, k_critic = jax.random.split(key)
+        obs, neighbors, mask = self._dummy()
+        actor = self.actor.init(k_actor, obs, neighbors, mask)
+        critic = self.critic.init(k_critic, obs, jnp.zeros((obs.shape[0], self.num_kinds)))
+        return ParamAgentState(
+            actor=actor,
+            critic=critic,
+            actor_target=actor,
+            critic_target=critic,
+            actor_opt=self.actor_opt.init(actor),
+            critic_opt=self.critic_opt.init(critic),
+            steps=jnp.zeros((), jnp.int32),
+        )
+
+    def normalise(self, x: jax.Array) -> jax.Array:
+        """Parameters into [−1, 1] per kind before the critic, so kinds with wide ranges
+        (engagement: ±20 vs ±π/4) do not dominate its input."""
+        return 2.0 * (x - self.low) / (self.high - self.low) - 1.0
+
+    def parameters(self, actor_params, obs, neighbors, mask, key=None):
+        """x(o, C; θ) f[N, K]: a reparametrised sample of the squashed Gaussian, or its mode
+        (the squashed mean) when key is None. Also returns the attention weights."""
+        mean, log_std, attention = self.actor.apply(actor_params, obs, neighbors, mask)
+        dist, squash = policy(mean, log_std, self.low, self.high)
+        x = squash.forward(mean) if key is None else dist.sample(seed=key)
+        return x, attention
+
+    def q_values(self, critic_params, obs, x):
+        return self.critic.apply(critic_params, obs, self.normalise(x))
+
+    def act(self, state, obs, neighbors, mask, env_state, key, epsilon, greedy: bool):
+        del env_state
+        k_sample, k_explore = jax.random.split(key)
+        x, _ = self.parameters(state.actor, obs, neighbors, mask, None if greedy else k_sample)
+        kind = jnp.argmax(self.q_values(state.critic, obs, x), axis=-1).astype(jnp.int32)
+        if not greedy:
+            kind, x = _explore(k_explore, epsilon, kind, x, self.num_kinds, self.low, self.high)
+        return HybridAction(kind=kind, param=x), kind
+
+    # UPDATE
+    def td_targets(self, state: ParamAgentState, batch: Transition) -> jax.Array:
+        """y f[B, N] with the target networks on o′ and the *stored* graph C_t (the topological
+        stability constraint: one graph for both steps)."""
+
+        def next_q_max(next_obs, neighbors, mask):
+            x, _ = self.parameters(state.actor_target, next_obs, neighbors, mask)
+            return jnp.max(self.q_values(state.critic_target, next_obs, x), axis=-1)
+
+        next_q = jax.vmap(next_q_max)(batch.next_obs, batch.neighbors, batch.neighbor_mask)
+        return td_target(batch.reward, batch.terminal, next_q, self.config.gamma)
+
+    def critic_loss(self, critic_params, batch: Transition, targets: jax.Array) -> jax.Array:
+        q = self.q_values(critic_params, batch.obs, batch.param)  # [B, N, K]
+        q_taken = jnp.take_along_axis(q, batch.kind[..., None], axis=-1)[..., 0]
+        return critic_loss(q_taken, targets)
+
+    def actor_loss(self, actor_params, critic_params, batch: Transition, key, trr_params):
+        """Eq. 7 with ω = critic_params held fixed (only θ is differentiated), + λ·TRR (Eq. 4)."""
+        c = self.config
+        b = batch.obs.shape[0]
+        keys = jax.random.split(key, b) if c.actor_loss_sample else None
+
+        def one(obs, neighbors, mask, k):
+            return self.parameters(actor_params, obs, neighbors, mask, k)
+
+        x, attention = jax.vmap(one)(batch.obs, batch.neighbors, batch.neighbor_mask, keys)
+        objective = actor_objective(
+            self.q_values(jax.lax.stop_gradient(critic_params), batch.obs, x)
+        )
+        if c.trr_weight == 0.0:
+            return objective, (objective, jnp.zeros(()))
+
+        def next_attention(next_obs, neighbors, mask):  # G(o′, C_t), a fixed target
+            return self.parameters(trr_params, next_obs, neighbors, mask)[1]
+
+        target = jax.vmap(next_attention)(batch.next_obs, batch.neighbors, batch.neighbor_mask)
+        _, valid = jax.vmap(neighbourhood)(batch.neighbors, batch.neighbor_mask)
+        trr = trr_loss(attention, target, valid, c.trr_direction)
+        return objective + c.trr_weight * trr, (objective, trr)
+
+    def update_critic(self, state: ParamAgentState, batch: Transition):
+        targets = self.td_targets(state, batch)
+        loss, grads = jax.value_and_grad(self.critic_loss)(state.critic, batch, targets)
+        updates, opt = self.critic_opt.update(grads, state.critic_opt, state.critic)
+        return state.replace(
+            critic=optax.apply_updates(state.critic, updates), critic_opt=opt
+        ), loss
+
+    def update_actor(self, state: ParamAgentState, batch: Transition, key):
+        trr_params = state.actor_target if self.config.trr_target == "target" else state.actor
+        grad_fn = jax.value_and_grad(self.actor_loss, has_aux=True)
+        (_, (objective, trr)), grads = grad_fn(
+            state.actor, state.critic, batch, key, jax.lax.stop_gradient(trr_params)
+        )
+        updates, opt = self.actor_opt.update(grads, state.actor_opt, state.actor)
+        actor = optax.apply_updates(state.actor, updates)
+        return state.replace(actor=actor, actor_opt=opt), objective, trr
+
+    def update(self, state: ParamAgentState, batch: Transition, key):
+        """One gradient step: critic (Eq. 1), then the actor against the updated critic (Eq. 7),
+        then soft target updates of both (τ)."""
+        state, c_loss = self.update_critic(state, batch)
+        state, a_loss, trr = self.update_actor(state, batch, key)
+        tau = self.config.tau
+        state = state.replace(
+            actor_target=soft_update(state.actor_target, state.actor, tau),
+            critic_target=soft_update(state.critic_target, state.critic, tau),
+            steps=state.steps + 1,
+        )
+        trr = trr if self.config.relation_kernels > 0 else NO_LOSS
+        return state, _losses(c_loss, a_loss, trr)
+
+
+@struct.dataclass
+class DQNState:
+    q: dict
+    q_target: dict
+    opt: optax.OptState
+    steps: jax.Array
+
+
+def discrete_actions(env, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """DQN's action set: (kind i32[A], param f32[A]). Each kind with a parameter gets `bins`
+    evenly spaced values over its range (ends included); a kind without one appears once."""
+    kinds, params = [], []
+    for k in range(env.num_kinds):
+        values = np.linspace(env.param_low[k], env.param_high[k], bins)
+        if not env.kind_has_param[k]:
+            values = values[:1]
+        kinds += [k] * len(values)
+        params += list(values)
+    return np.asarray(kinds, np.int32), np.asarray(params, np.float32)
+
+
+class DQNAgent:
+    """Parameter-shared DQN over the discretised hybrid action set, with the same exploration
+    schedule, optimiser (critic step size) and soft target updates as P-DGN."""
+
+    def __init__(self, config: TrainConfig, env):
+        self.config, self.env = config, env
+        kinds, params = discrete_actions(env, config.dqn_bins)
+        self.action_kind, self.action_param = jnp.asarray(kinds), jnp.asarray(params)
+        self.num_actions = len(kinds)
+        self.q = QNetwork(self.num_actions, config.critic_hidden)
+        self.opt = optimizer(config, step_sizes(config)[0])
+
+    def init(self, key: jax.Array) -> DQNState:
+        obs = jnp.zeros((self.env.num_agents, self.env.obs_dim), jnp.float32)
+        q = self.q.init(key, obs)
+        return DQNState(q=q, q_target=q, opt=self.opt.init(q), steps=jnp.zeros((), jnp.int32))
+
+    def to_hybrid(self, action: jax.Array) -> HybridAction:
+        kind = self.action_kind[action]
+        param = jnp.zeros((action.shape[0], self.env.num_kinds), jnp.float32)
+        param = param.at[jnp.arange(action.shape[0]), kind].set(self.action_param[action])
+        return HybridAction(kind=kind, param=param)
+
+    def act(self, state, obs, neighbors, mask, env_state, key, epsilon, greedy: bool):
+        del neighbors, mask, env_state
+        action = jnp.argmax(self.q.apply(state.q, obs), axis=-1).astype(jnp.int32)
+        if not greedy:
+            k_event, k_action = jax.random.split(key)
+            n = action.shape[0]
+            event = jax.random.uniform(k_event, (n,)) < epsilon
+            action = jnp.where(
+                event, jax.random.randint(k_action, (n,), 0, self.num_actions), action
+            )
+        return self.to_hybrid(action), action
+
+    def loss(self, q_params, q_target, batch: Transition) -> jax.Array:
+        next_q = jnp.max(self.q.apply(q_target, batch.next_obs), axis=-1)
+        targets = td_target(batch.reward, batch.terminal, next_q, self.config.gamma)
+        q = self.q.apply(q_params, batch.obs)
+        q_taken = jnp.take_along_axis(q, batch.action[..., None], axis=-1)[..., 0]
+        return critic_loss(q_taken, targets)
+
+    def update(self, state: DQNState, batch: Transition, key):
+        del key
+        loss, grads = jax.value_and_grad(self.loss)(state.q, state.q_target, batch)
+        updates, opt = self.opt.update(grads, state.opt, state.q)
+        q = optax.apply_updates(state.q, updates)
+        state = DQNState(
+            q=q,
+            q_target=soft_update(state.q_target, q, self.config.tau),
+            opt=opt,
+            steps=state.steps + 1,
+        )
+        return state, _losses(critic=loss)
+
+
+@struct.dataclass
+class ScriptedState:
+    steps: jax.Array
+
+
+class ScriptedAgent:
+    """The engagement env's Olfati–Saber controller (`envs_jax.scripted`), as an algorithm that
+    never learns, so it runs through the same collection, evaluation and report."""
+
+    def __init__(self, config: TrainConfig, env):
+        if config.env != "engagement":
+            from envs_jax.core import ConfigError
+
+            raise ConfigError(f"algo os-scripted needs env engagement, not {config.env!r}")
+        from envs_jax.scripted import os_scripted_action
+
+        self.config, self.env, self.policy = config, env, os_scripted_action
+
+    def init(self, key: jax.Array) -> ScriptedState:
+        del key
+        return ScriptedState(steps=jnp.zeros((), jnp.int32))
+
+    def act(self, state, obs, neighbors, mask, env_state, key, epsilon, greedy: bool):
+        action = self.policy(self.env, env_state, key)
+        return action, action.kind
+
+    def update(self, state, batch, key):
+        return state, _losses()
+
+
+def make_agent(config: TrainConfig, env):
+    if config.algo == "dqn":
+        return DQNAgent(config, env)
+    if config.algo == "os-scripted":
+        return ScriptedAgent(config, env)
+    return ParamAgent(config, env)

@@ -1,0 +1,200 @@
+"""Training configuration: one frozen dataclass, the paper's names and units (SPEC §4).
+
+Defaults are the spread paper config (Table 4, §4.2). Each env's presets (paper, quick, smoke) live
+in `experiments/<env>.py`; `--set key=value` overrides any field, `--set env.key=value` any env
+setting. Derived sizes are properties, never written back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+from typing import Any
+
+from envs_jax.core import ConfigError, apply_overrides
+
+ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    env: str = "spread"
+    env_overrides: tuple[tuple[str, Any], ...] = ()  # (name, value) pairs: kept hashable
+    algo: str = "pdgn"
+    preset: str = "paper"
+
+    # schedule (Table 4: episode_max, warm-up from §4.2, epoch, S, BUFFER_SIZE)
+    episodes: int = 5000
+    warmup_episodes: int = 800  # collect only, no updates
+    epoch: int = 5  # gradient steps after every episode past warm-up
+    batch_size: int = 512  # S, transitions (each holds all N agents)
+    buffer_size: int = 100_000  # transitions per seed
+
+    # optimisation (Adam; two-timescale Robbins–Monro step sizes, §3.4.4)
+    lr_critic: float = 1e-2  # α_critic
+    lr_actor: float = 1e-3  # α_actor
+    lr_schedule: str = "robbins_monro"  # or "constant" (ablation)
+    lr_kappa: float = 10_000.0  # κ: gradient steps over which the rates halve-ish
+    lr_critic_power: float = 0.6  # α_c(k) = α_c / (1 + k/κ)^0.6
+    lr_actor_power: float = 1.0  # α_a(k) = α_a / (1 + k/κ)^1.0, so α_a/α_c → 0
+    max_grad_norm: float = 10.0  # global-norm clipping; 0 disables (paper silent)
+    gamma: float = 0.9
+    tau: float = 0.01  # soft target update after every gradient step
+
+    # exploration (linear ε per episode, counted from episode 0)
+    eps_start: float = 1.0
+    eps_decay: float = 2e-4
+    eps_end: float = 0.1
+
+    # P-DGN (§3.4): relation kernels, TRR
+    trr_lambda: float = 0.03  # λ; pdgn-r forces 0
+    trr_target: str = "online"  # G(o', C; θ) from the online or the target actor
+    trr_direction: str = "forward"  # forward: KL(G_t ‖ G_t+1); reverse: KL(G_t+1 ‖ G_t)
+    n_heads: int = 8  # M_att
+    n_conv: int = 2  # relation kernels; pdqn forces 0
+    encoder_hidden: tuple[int, ...] = (32,)
+    encoder_out: int = 64
+    conv_hidden: int = 64  # width of the attention (all heads together)
+    policy_hidden: tuple[int, ...] = (1024, 256)
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+    actor_loss_sample: bool = True  # Eq. 7 on reparametrised samples (False: on the mean)
+    critic_hidden: tuple[int, ...] = (256, 128, 256)
+    multipass: bool = False  # MP-DQN critic (one masked pass per kind)
+    dqn_bins: int = 5  # DQN: parameter values per kind that has a parameter
+
+    # evaluation, chunks, checkpoints
+    eval_every: int = 20  # episodes between greedy evaluations
+    eval_episodes: int = 10  # greedy episodes averaged per evaluation
+    chunk_episodes: int = 20  # episodes per compiled call (Python logs in between)
+    ckpt_every: int = 500  # episodes between checkpoints
+    ckpt_keep: int = 3
+
+    def validate(self) -> None:
+        if self.algo not in ALGOS:
+            raise ConfigError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
+        choices = {
+            "lr_schedule": ("robbins_monro", "constant"),
+            "trr_target": ("online", "target"),
+            "trr_direction": ("forward", "reverse"),
+        }
+        for name, valid in choices.items():
+            if getattr(self, name) not in valid:
+                raise ConfigError(f"{name}={getattr(self, name)!r}; valid: {', '.join(valid)}")
+        positive = ["episodes", "epoch", "batch_size", "buffer_size", "eval_every"]
+        positive += ["eval_episodes", "chunk_episodes", "ckpt_every", "ckpt_keep", "n_heads"]
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.warmup_episodes < 0 or self.n_conv < 0 or self.dqn_bins < 2:
+            raise ConfigError("need warmup_episodes >= 0, n_conv >= 0 and dqn_bins >= 2")
+        if self.conv_hidden % self.n_heads:
+            raise ConfigError(f"conv_hidden={self.conv_hidden} must divide by n_heads")
+        if not 0.0 < self.gamma < 1.0 or not 0.0 < self.tau <= 1.0:
+            raise ConfigError("need 0 < gamma < 1 and 0 < tau <= 1")
+
+    # derived (per algorithm) settings
+    @property
+    def relation_kernels(self) -> int:
+        """Relation kernels in the actor: P-DQN's actor has none."""
+        return 0 if self.algo == "pdqn" else self.n_conv
+
+    @property
+    def trr_weight(self) -> float:
+        """λ of Eq. 4: P-DGN-R is P-DGN with λ = 0; P-DQN has no attention to regularise."""
+        return self.trr_lambda if self.algo == "pdgn" else 0.0
+
+    @property
+    def learns(self) -> bool:
+        return self.algo != "os-scripted"
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["env_overrides"] = dict(self.env_overrides)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> TrainConfig:
+        d = dict(d)
+        env_overrides = _tuplify(sorted(d.pop("env_overrides", {}).items()))
+        known = {f.name for f in dataclasses.fields(cls)}
+        config = apply_overrides(cls(), {k: v for k, v in d.items() if k in known}, "train")
+        # JSON turns tuples into lists: restore the env overrides' tuples too
+        return dataclasses.replace(config, env_overrides=env_overrides)
+
+
+def _tuplify(pairs):
+    return tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in pairs)
+
+
+def parse_value(text: str) -> Any:
+    """A `--set` value: JSON (numbers, true/false, [lists], "strings") or a bare string;
+    `a,b,c` is a list."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        if "," in text:
+            return [parse_value(t) for t in text.split(",")]
+        return text
+
+
+def parse_sets(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """`key=value` strings -> (train overrides, env overrides); env keys are `env.key=value`."""
+    train, env = {}, {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"malformed --set {item!r}; expected key=value")
+        target = env if key.startswith("env.") else train
+        target[key.removeprefix("env.")] = parse_value(value.strip())
+    return train, env
+
+
+def load_preset(env: str, preset: str) -> dict[str, Any]:
+    """The preset's overrides from `experiments/<env>.py` (PRESETS[preset]).
+
+    Returns the train overrides including `env_overrides` as a dict.
+    """
+    try:
+        module = importlib.import_module(f"experiments.{env}")
+    except ModuleNotFoundError:
+        raise ConfigError(f"env {env!r} has no experiments/{env}.py with presets") from None
+    presets = module.PRESETS
+    if preset not in presets:
+        raise ConfigError(f"unknown preset {preset!r} for {env}; valid: {', '.join(presets)}")
+    return dict(presets[preset])
+
+
+def resolve(
+    env: str,
+    algo: str,
+    preset: str = "paper",
+    train_overrides: dict[str, Any] | None = None,
+    env_overrides: dict[str, Any] | None = None,
+) -> TrainConfig:
+    """The config for (env, algo, preset) with user overrides on top; validated, with the env
+    overrides checked by building the env once."""
+    import envs_jax
+
+    base = load_preset(env, preset)
+    merged_env = dict(base.pop("env_overrides", {}))
+    per_algo = base.pop("algo_overrides", {}).get(algo, {})
+    base.update(per_algo)
+    base.update(train_overrides or {})
+    merged_env.update(base.pop("env_overrides", {}))
+    merged_env.update(env_overrides or {})
+    for key in ("env", "algo", "preset"):
+        if key in (train_overrides or {}):
+            raise ConfigError(f"set {key} with --{key}, not --set")
+    envs_jax.make(env, **merged_env)  # validates the env overrides
+    fields = dict(env=env, algo=algo, preset=preset)
+    config = apply_overrides(TrainConfig(), {**base, **fields}, "train")
+    return dataclasses.replace(config, env_overrides=_tuplify(sorted(merged_env.items())))
+
+
+def make_env(config: TrainConfig):
+    import envs_jax
+
+    return envs_jax.make(config.env, **dict(config.env_overrides))

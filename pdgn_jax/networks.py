@@ -1,0 +1,157 @@
+"""Flax networks of P-DGN and its baselines (paper §3.3–3.4, sizes §4.1.3 and §4.2).
+
+Every module works on one graph: obs f[N, obs_dim] with neighbours i32[N, K]; batches of
+transitions are handled by `jax.vmap` at the call site. Dense layers use Kaiming (He) normal
+initialisation and zero biases, as in the paper ("Kaiming initialization").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import distrax
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+kaiming = nn.initializers.he_normal()
+
+
+def dense(features: int, name: str | None = None) -> nn.Dense:
+    return nn.Dense(features, kernel_init=kaiming, bias_init=nn.initializers.zeros, name=name)
+
+
+class MLP(nn.Module):
+    """ReLU MLP; the last layer is linear unless `activate_final`."""
+
+    hidden: Sequence[int]
+    out: int
+    activate_final: bool = False
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        for width in self.hidden:
+            x = nn.relu(dense(width)(x))
+        x = dense(self.out)(x)
+        return nn.relu(x) if self.activate_final else x
+
+
+def neighbourhood(neighbors: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """B+(i) = {i} ∪ B(i) as slots: (index i32[N, K+1], valid bool[N, K+1]); self is slot 0."""
+    n = neighbors.shape[0]
+    self_idx = jnp.arange(n, dtype=neighbors.dtype)[:, None]
+    index = jnp.concatenate([self_idx, neighbors], axis=1)
+    valid = jnp.concatenate([jnp.ones((n, 1), bool), mask], axis=1)
+    return index, valid
+
+
+class RelationKernel(nn.Module):
+    """Multi-head dot-product attention over the agent and its graph neighbours (Eq. 2–3).
+
+    α^m_ij = softmax_j∈B+(i) (W_Q^m h_i · W_K^m h_j / √d_k); h'_i = σ(concat_m Σ_j α^m_ij W_V^m h_j)
+    with σ a single ReLU layer. `hidden` is the width of all heads together (d_k = hidden/heads).
+    Returns (h' f[N, out], attention f[N, heads, K+1]); masked slots get exactly zero weight.
+    """
+
+    hidden: int
+    out: int
+    heads: int
+
+    @nn.compact
+    def __call__(self, h: jax.Array, neighbors: jax.Array, mask: jax.Array):
+        n = h.shape[0]
+        d_k = self.hidden // self.heads
+        index, valid = neighbourhood(neighbors, mask)
+        q = dense(self.hidden, "query")(h).reshape(n, self.heads, d_k)
+        k = dense(self.hidden, "key")(h).reshape(n, self.heads, d_k)[index]  # [N, K+1, H, d_k]
+        v = dense(self.hidden, "value")(h).reshape(n, self.heads, d_k)[index]
+        logits = jnp.einsum("nhd,nshd->nhs", q, k) / jnp.sqrt(d_k).astype(h.dtype)
+        # A large finite negative (not −inf) keeps gradients finite; exp underflows to exactly 0.
+        logits = jnp.where(valid[:, None, :], logits, -1e30)
+        attention = jax.nn.softmax(logits, axis=-1)
+        mixed = jnp.einsum("nhs,nshd->nhd", attention, v).reshape(n, self.hidden)
+        return nn.relu(dense(self.out, "out")(mixed)), attention
+
+
+class Actor(nn.Module):
+    """Encoder → `n_conv` relation kernels → DenseNet concat [h0, h1, …] → Gaussian policy head.
+
+    Returns (mean f[N, K], log_std f[N, K], attention f[n_conv, N, heads, K+1]) in the
+    unsquashed space; `policy` turns them into parameters within each kind's range. With
+    n_conv = 0 this is P-DQN's actor (encoder → Gaussian head).
+    """
+
+    num_kinds: int
+    encoder_hidden: Sequence[int]
+    encoder_out: int
+    n_conv: int
+    conv_hidden: int
+    heads: int
+    policy_hidden: Sequence[int]
+    log_std_min: float
+    log_std_max: float
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, neighbors: jax.Array, mask: jax.Array):
+        h = MLP(self.encoder_hidden, self.encoder_out, activate_final=True, name="encoder")(obs)
+        features, attentions = [h], []
+        for layer in range(self.n_conv):
+            kernel = RelationKernel(self.conv_hidden, self.encoder_out, self.heads)
+            h, attention = kernel(h, neighbors, mask)
+            features.append(h)
+            attentions.append(attention)
+        x = jnp.concatenate(features, axis=-1)
+        for width in self.policy_hidden:  # the shared trunk of the mean and log-std heads
+            x = nn.relu(dense(width)(x))
+        mean = dense(self.num_kinds, "mean")(x)
+        log_std = jnp.clip(dense(self.num_kinds, "log_std")(x), self.log_std_min, self.log_std_max)
+        if attentions:
+            attention = jnp.stack(attentions)
+        else:
+            attention = jnp.zeros((0, obs.shape[0], self.heads, neighbors.shape[1] + 1), obs.dtype)
+        return mean, log_std, attention
+
+
+def policy(mean: jax.Array, log_std: jax.Array, low: jax.Array, high: jax.Array):
+    """The Gaussian policy squashed into [low, high] per kind: tanh then affine (distrax)."""
+    squash = distrax.Chain(
+        [distrax.ScalarAffine(shift=(high + low) / 2, scale=(high - low) / 2), distrax.Tanh()]
+    )
+    return distrax.Transformed(distrax.Normal(mean, jnp.exp(log_std)), squash), squash
+
+
+class Critic(nn.Module):
+    """Q(o_i, x) for every kind from [o_i, x_all] (P-DQN's single pass).
+
+    With `multipass` (MP-DQN), pass k sees only x_k (the other parameters zeroed) and supplies
+    Q_k, which removes the spurious dependence of Q_k on x_j, j ≠ k.
+    obs f[..., obs_dim], x f[..., K] (normalised to [−1, 1]) -> Q f[..., K]
+    """
+
+    num_kinds: int
+    hidden: Sequence[int]
+    multipass: bool = False
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, x: jax.Array) -> jax.Array:
+        net = MLP(self.hidden, self.num_kinds, name="q")
+        if not self.multipass:
+            return net(jnp.concatenate([obs, x], axis=-1))
+        eye = jnp.eye(self.num_kinds, dtype=x.dtype)
+        x_k = x[..., None, :] * eye  # [..., K passes, K]
+        obs_k = jnp.broadcast_to(
+            obs[..., None, :], (*obs.shape[:-1], self.num_kinds, obs.shape[-1])
+        )
+        q = net(jnp.concatenate([obs_k, x_k], axis=-1))  # [..., K passes, K]
+        return jnp.diagonal(q, axis1=-2, axis2=-1)
+
+
+class QNetwork(nn.Module):
+    """DQN's Q over a discretised action set: obs f[..., obs_dim] -> Q f[..., actions]."""
+
+    num_actions: int
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return MLP(self.hidden, self.num_actions, name="q")(obs)

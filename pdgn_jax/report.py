@@ -1,0 +1,442 @@
+"""Load the run directories of an experiment, check they are comparable, and build the report.
+
+Reads only the plain files of docs/run-format.md (numpy/scipy/matplotlib; never jax), so a report
+is regenerated in about a second on any machine. `build_report` returns the report as a JSON-ready
+dict plus the learning curves; `pdgn_jax.commands.report` renders and writes them.
+Problems that make a comparison wrong (different envs, one algorithm twice with clashing seeds) are
+`ReportError`s; problems a reader must know about (missing seeds, unfinished runs, other budgets)
+are warnings, printed and put at the top of report.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pdgn_jax import plots, stats
+
+DISPLAY_NAMES = {
+    "pdgn": "P-DGN",
+    "pdgn-r": "P-DGN-R",
+    "pdqn": "P-DQN",
+    "dqn": "DQN",
+    "os-scripted": "OS-scripted",
+}
+ALGO_ORDER = list(DISPLAY_NAMES)  # the paper's column order; unknown algorithms follow, sorted
+STAT_ROWS = {
+    "mean": "mean reward",
+    "std": "standard deviation",
+    "best": "best reward",
+    "median": "median reward",
+    "worst": "worst reward",
+}
+# Source: P-DGN, Biomimetics 2026, 11(4), 232 — Table 3 (target engagement) and Table 5 (simple
+# spread), final test reward of 5 runs each; copied here so the report works on a fresh clone.
+PAPER_TABLES = {
+    "engagement": {
+        "table": "Table 3",
+        "episodes": 18000,
+        "results": {
+            "pdgn": dict(mean=-276.81, std=47.96, best=-215.62, median=-281.91, worst=-333.35),
+            "pdgn-r": dict(mean=-498.10, std=82.41, best=-406.17, median=-494.84, worst=-623.81),
+            "pdqn": dict(mean=-1512.91, std=671.16, best=-390.05, median=-1452.45, worst=-2214.00),
+            "dqn": dict(mean=-1401.83, std=1348.70, best=-173.96, median=-968.22, worst=-4029.81),
+        },
+    },
+    "spread": {
+        "table": "Table 5",
+        "episodes": 5000,
+        "results": {
+            "pdgn": dict(mean=-25.49, std=1.69, best=-22.79, median=-25.85, worst=-27.29),
+            "pdqn": dict(mean=-26.88, std=0.75, best=-26.09, median=-26.78, worst=-28.03),
+            "dqn": dict(mean=-32.15, std=3.35, best=-29.68, median=-30.81, worst=-38.65),
+        },
+    },
+}
+# keys that legitimately differ between two runs of one algorithm that are merged
+RUN_SPECIFIC_KEYS = ("seeds", "out", "resume")
+
+
+class ReportError(Exception):
+    """The runs cannot be reported as asked; one line, shown by the CLI as a user error."""
+
+
+def display_name(algo: str) -> str:
+    return DISPLAY_NAMES.get(algo, algo)
+
+
+def algo_sort_key(algo: str) -> tuple:
+    return (ALGO_ORDER.index(algo), "") if algo in ALGO_ORDER else (len(ALGO_ORDER), algo)
+
+
+@dataclass
+class Run:
+    """One run directory. train/test: seed -> (episodes i64[T], rewards f64[T]), episode-sorted."""
+
+    path: Path
+    config: dict
+    summary: dict | None
+    train: dict[int, tuple[np.ndarray, np.ndarray]]
+    test: dict[int, tuple[np.ndarray, np.ndarray]]
+    notes: list[str] = field(default_factory=list)  # load-time problems, become warnings
+
+    @property
+    def algo(self) -> str:
+        return self.config["algo"]
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(self.config["seeds"])
+
+    @property
+    def env_key(self) -> str:
+        return f"{self.config['env']} {json.dumps(self.config.get('env_overrides') or {})}"
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ReportError(f"cannot read {path}: {e}") from None
+
+
+def find_runs(root: Path) -> list[Path]:
+    """Every folder below root (root included) holding a config.json, outside checkpoints/."""
+    found = [p.parent for p in root.rglob("config.json") if "checkpoints" not in p.parts]
+    return sorted(p for p in found if not any(part.startswith(".") for part in p.parts[1:]))
+
+
+def load_run(path: Path) -> Run:
+    config = _read_json(path / "config.json")
+    missing = [k for k in ("env", "algo", "seeds") if k not in config]
+    if missing:
+        raise ReportError(f"{path / 'config.json'} lacks {', '.join(missing)}")
+    summary = _read_json(path / "summary.json") if (path / "summary.json").exists() else None
+    rows, notes, bad = {}, [], 0
+    metrics = path / "metrics.jsonl"
+    for line in metrics.read_text().splitlines() if metrics.exists() else []:
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+            # last row wins: a resumed run re-logs the episodes after its last checkpoint
+            rows[(int(row["seed"]), int(row["episode"]))] = row
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            bad += 1  # typically a half-written last line of a run that is still going
+    if bad:
+        notes.append(f"{bad} unreadable line(s) in metrics.jsonl skipped")
+    seeds = set(config["seeds"])
+    stray = sorted({s for s, _ in rows} - seeds)
+    if stray:
+        notes.append(f"rows for seeds {stray} not in config.json ignored")
+    train, test = {}, {}
+    for seed in config["seeds"]:
+        mine = sorted((e, r) for (s, e), r in rows.items() if s == seed)
+        train[seed] = _series([(e, r.get("train_reward")) for e, r in mine])
+        test[seed] = _series([(e, r.get("test_reward")) for e, r in mine])
+    return Run(path, config, summary, train, test, notes)
+
+
+def _series(pairs) -> tuple[np.ndarray, np.ndarray]:
+    pairs = [(e, v) for e, v in pairs if v is not None]
+    return np.array([e for e, _ in pairs], dtype=np.int64), np.array([v for _, v in pairs], float)
+
+
+def incomplete_reasons(run: Run) -> list[str]:
+    """Why a run is not a finished run of its full budget (empty when it is)."""
+    summary, reasons = run.summary, []
+    total = (summary or {}).get("episodes_total", run.config.get("episodes"))
+    if summary is None:
+        reasons.append("no summary.json (still running, or killed)")
+    elif summary.get("status") != "finished":
+        reasons.append(f"status {summary.get('status')!r}")
+    elif summary.get("complete") is False:
+        reasons.append("summary says complete: false")
+    logged = {s: len(np.unique(run.train[s][0])) for s in run.seeds}
+    if total and min(logged.values(), default=0) < total:
+        reasons.append(f"metrics.jsonl holds {min(logged.values())} of {total} episodes")
+    return reasons
+
+
+@dataclass
+class Algo:
+    """All seeds of one algorithm (one run, or several merged runs with disjoint seeds)."""
+
+    algo: str
+    runs: list[Run]
+    finals: dict[int, float] = field(default_factory=dict)  # seed -> final test reward
+    final_episodes: dict[int, list[int]] = field(default_factory=dict)  # the evals averaged
+
+    @property
+    def name(self) -> str:
+        return display_name(self.algo)
+
+    def series(self, kind: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        return [getattr(r, kind)[s] for r in self.runs for s in r.seeds if s in self.finals]
+
+
+def _merge(runs: list[Run]) -> list[Run]:
+    """Runs of one algorithm merge when their seeds are disjoint and their configs equal."""
+    first = runs[0]
+    for other in runs[1:]:
+        overlap = sorted(set(first.seeds) & set(other.seeds))
+        keys = set(first.config) | set(other.config)
+        differ = sorted(
+            k for k in keys - set(RUN_SPECIFIC_KEYS) if first.config.get(k) != other.config.get(k)
+        )
+        if overlap or differ:
+            why = f"seeds {overlap} overlap" if overlap else f"configs differ in {differ[:5]}"
+            raise ReportError(
+                f"two runs of {display_name(first.algo)}: {first.path} and {other.path} "
+                f"({why}); move one out of the directory"
+            )
+    return runs
+
+
+def collect(runs: list[Run], final_window: int, allow_mixed: bool) -> tuple[list[Algo], list]:
+    """Group runs by algorithm, check comparability, and pick each seed's final reward."""
+    warnings: list[str] = []
+    envs = {}
+    for r in runs:
+        envs.setdefault(r.env_key, []).append(str(r.path))
+    if len(envs) > 1:
+        listing = "; ".join(f"{k} ({', '.join(v)})" for k, v in envs.items())
+        if not allow_mixed:
+            raise ReportError(
+                f"runs use different environments: {listing}; pass --allow-mixed to mix them"
+            )
+        warnings.append(f"runs use different environments (--allow-mixed): {listing}")
+    usable = []
+    for r in runs:
+        warnings += [f"{r.path}: {note}" for note in r.notes]
+        if not any(len(r.test[s][0]) for s in r.seeds):
+            warnings.append(f"{r.path} ({display_name(r.algo)}): no evaluation rows yet; skipped")
+            continue
+        reasons = incomplete_reasons(r)
+        if reasons:
+            warnings.append(
+                f"{r.path} ({display_name(r.algo)}) is incomplete: {'; '.join(reasons)}; "
+                "its final reward is its last evaluation so far"
+            )
+        usable.append(r)
+    by_algo: dict[str, list[Run]] = {}
+    for r in usable:
+        by_algo.setdefault(r.algo, []).append(r)
+    algos = []
+    for name in sorted(by_algo, key=algo_sort_key):
+        group = _merge(by_algo[name])
+        if len(group) > 1:
+            warnings.append(
+                f"{display_name(name)}: merged {len(group)} runs with disjoint seeds "
+                f"({', '.join(str(r.path) for r in group)})"
+            )
+        algo = Algo(name, group)
+        for r in group:
+            for s in r.seeds:
+                eps, vals = r.test[s]
+                if not len(vals):
+                    warnings.append(f"{r.path}: seed {s} has no evaluation; dropped")
+                    continue
+                if len(vals) < final_window:
+                    warnings.append(
+                        f"{r.path}: seed {s} has {len(vals)} evaluations, fewer than "
+                        f"--final-window {final_window}; all are averaged"
+                    )
+                algo.finals[s] = float(np.mean(vals[-final_window:]))
+                algo.final_episodes[s] = eps[-final_window:].tolist()
+        algos.append(algo)
+    warnings += _cross_checks(algos)
+    return algos, warnings
+
+
+def _cross_checks(algos: list[Algo]) -> list[str]:
+    """Differences between algorithms that make their numbers less comparable."""
+    out = []
+    most = max((len(a.finals) for a in algos), default=0)
+    for a in algos:
+        if len(a.finals) < most:
+            out.append(
+                f"{a.name} has {len(a.finals)} seeds, others up to {most}: "
+                "its statistics are less certain and the tests have less power"
+            )
+    for label, get in (
+        ("episode budgets", lambda r: r.config.get("episodes")),
+        ("presets", lambda r: r.config.get("preset")),
+    ):
+        values = {a.name: sorted({str(get(r)) for r in a.runs}) for a in algos}
+        if len({tuple(v) for v in values.values()}) > 1:
+            listing = ", ".join(f"{n} {'/'.join(v)}" for n, v in values.items())
+            out.append(f"algorithms differ in {label}: {listing}")
+    last = {a.name: max(e[-1] for e in a.final_episodes.values()) for a in algos}
+    if len(set(last.values())) > 1:
+        listing = ", ".join(f"{n} {e}" for n, e in last.items())
+        out.append(f"final evaluations are at different episodes: {listing}")
+    seed_sets = {tuple(sorted(a.finals)) for a in algos}
+    if len(seed_sets) > 1 and len({len(s) for s in seed_sets}) == 1:
+        out.append("algorithms were run on different seed lists")
+    return out
+
+
+def build_report(
+    root, *, final_window: int = 1, allow_mixed: bool = False, smooth: int = plots.SMOOTH
+) -> tuple[dict, list]:
+    """The report as a JSON-ready dict, and the learning curves (plots.AlgoCurves) to draw."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ReportError(f"{root} is not a directory")
+    if final_window < 1:
+        raise ReportError("--final-window must be at least 1")
+    paths = find_runs(root)
+    if not paths:
+        raise ReportError(f"no run directories (folders with a config.json) below {root}")
+    runs = [load_run(p) for p in paths]
+    algos, warnings = collect(runs, final_window, allow_mixed)
+    if not algos:
+        raise ReportError(f"no run below {root} has an evaluation yet: {'; '.join(warnings)}")
+    groups = [np.array(list(a.finals.values())) for a in algos]
+    names = [a.name for a in algos]
+    report = {
+        "source_dir": str(root),
+        "env": sorted({r.config["env"] for a in algos for r in a.runs}),
+        "env_overrides": algos[0].runs[0].config.get("env_overrides") or {},
+        "presets": sorted({str(r.config.get("preset")) for a in algos for r in a.runs}),
+        "final_window": final_window,
+        "algorithms": [_algo_entry(a, root) for a in algos],
+        "table": {
+            "rows": list(STAT_ROWS),
+            "std": "sample standard deviation (ddof = 1)",
+            "values": {a.name: stats.summary_row(g) for a, g in zip(algos, groups)},
+        },
+        "alpha": stats.ALPHA,
+        **_tests(names, groups),
+        "iqm": _iqm(algos, groups),
+        "paper": _paper(algos),
+        "warnings": warnings,
+    }
+    longest = max(len(e) for a in algos for e, _ in a.series("train"))
+    window = plots.smooth_window(smooth, longest)
+    curves = [
+        plots.algo_curves(
+            a.name, _colour(a.algo, algos), a.series("train"), a.series("test"), window
+        )
+        for a in algos
+    ]
+    report["figure"] = {"smooth_window": window, "requested_window": smooth, "band": "min–max"}
+    for c in curves:
+        if not len(c.test.episodes):
+            warnings.append(f"{c.label}: its seeds share no evaluation episode; no test curve")
+    return _clean(report), curves
+
+
+def _algo_entry(a: Algo, root: Path) -> dict:
+    return {
+        "algo": a.algo,
+        "name": a.name,
+        "seeds": sorted(a.finals),
+        "final_test_reward": {str(s): v for s, v in sorted(a.finals.items())},
+        "final_eval_episodes": {str(s): e for s, e in sorted(a.final_episodes.items())},
+        "runs": [
+            {
+                "path": r.path.relative_to(root).as_posix() or ".",
+                "seeds": r.seeds,
+                "preset": r.config.get("preset"),
+                "episodes": r.config.get("episodes"),
+                "status": (r.summary or {}).get("status", "no summary.json"),
+                "incomplete": incomplete_reasons(r),
+            }
+            for r in a.runs
+        ],
+    }
+
+
+def _tests(names: list[str], groups: list[np.ndarray]) -> dict:
+    if len(groups) < 2:
+        return {"kruskal_wallis": None, "posthoc": None}
+    kw = stats.kruskal_wallis(groups)
+    sizes = [len(g) for g in groups]
+    dunn_z, dunn_p = stats.dunn(groups)
+    mwu_u, mwu_p = stats.pairwise_mann_whitney(groups)
+    m = len(groups) * (len(groups) - 1) // 2
+    mwu_floor = min(
+        stats.mann_whitney_min_p(a, b) for i, a in enumerate(sizes) for b in sizes[i + 1 :]
+    )
+
+    def matrix(x: np.ndarray) -> dict:
+        return {a: {b: x[i, j] for j, b in enumerate(names) if i != j} for i, a in enumerate(names)}
+
+    return {
+        "kruskal_wallis": {
+            **kw._asdict(),
+            "significant": bool(kw.p < stats.ALPHA),
+            "n_per_algorithm": dict(zip(names, sizes)),
+            "min_attainable_p": stats.kruskal_min_p(sizes),
+        },
+        "posthoc": {
+            "correction": "holm",
+            "pairs": m,
+            "dunn": {
+                "role": "primary: Dunn's test on the pooled Kruskal–Wallis ranks, tie-corrected",
+                "z": matrix(dunn_z),
+                "p": matrix(dunn_p),
+                "p_holm": matrix(stats.holm_matrix(dunn_p)),
+            },
+            "mann_whitney": {
+                "role": "secondary: two-sided Mann–Whitney U per pair (exact when n ≤ 8, no ties)",
+                "U": matrix(mwu_u),
+                "p": matrix(mwu_p),
+                "p_holm": matrix(stats.holm_matrix(mwu_p)),
+                "min_attainable_p_holm": min(1.0, m * mwu_floor),
+            },
+        },
+    }
+
+
+def _iqm(algos: list[Algo], groups: list[np.ndarray]) -> dict:
+    out = {
+        "resamples": stats.N_RESAMPLES,
+        "seed": stats.BOOTSTRAP_SEED,
+        "method": "percentile bootstrap over seeds, resampled within each algorithm",
+        "values": {},
+    }
+    for a, g in zip(algos, groups):
+        out["values"][a.name] = {
+            "iqm": stats.iqm(g),
+            "iqm_ci95": stats.bootstrap_ci(g, stats.iqm, key=a.algo),
+            "mean": float(np.mean(g)),
+            "mean_ci95": stats.bootstrap_ci(g, np.mean, key=a.algo),
+        }
+    return out
+
+
+def _paper(algos: list[Algo]) -> dict | None:
+    envs = {r.config["env"] for a in algos for r in a.runs}
+    paper = PAPER_TABLES.get(envs.pop()) if len(envs) == 1 else None
+    if paper is None:
+        return None
+    results = {display_name(k): v for k, v in paper["results"].items()}
+    return {**paper, "results": results, "source": "P-DGN, Biomimetics 2026, 11(4), 232"}
+
+
+def _colour(algo: str, algos: list[Algo]) -> int:
+    """A fixed colour per known algorithm, so figures of different experiments agree."""
+    if algo in ALGO_ORDER:
+        return ALGO_ORDER.index(algo)
+    unknown = [a.algo for a in algos if a.algo not in ALGO_ORDER]
+    return len(ALGO_ORDER) + unknown.index(algo)
+
+
+def _clean(x):
+    """JSON-safe copy: numpy scalars to Python, nan/inf to null."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

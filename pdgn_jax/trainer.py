@@ -1,0 +1,203 @@
+"""The collect → replay → update loop, compiled end to end (Algorithm 1).
+
+One training episode per seed = COLLECT a whole episode with `lax.scan`, ADD it to the seed's ring
+buffer, UPDATE `epoch` times once past warm-up, EVALUATE greedily every `eval_every` episodes. A
+chunk scans many episodes; seeds are a `vmap` axis. The episode counter is shared by all seeds and
+kept outside the vmapped state, so the warm-up and evaluation predicates stay real `lax.cond`s
+instead of becoming selects that run both branches for every seed.
+
+    trainer = Trainer(config)
+    state = trainer.init([0, 1, 2, 3, 4])
+    state, metrics = trainer.train_chunk(state, 20)   # metrics: f[20, seeds] per key
+
+    train = make_train(env, config)                   # or: one pure function of a key
+    final, metrics = jax.jit(jax.vmap(train))(keys)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from pdgn_jax.agents import make_agent
+from pdgn_jax.config import TrainConfig, make_env
+from pdgn_jax.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
+from pdgn_jax.schedules import epsilon as epsilon_schedule
+
+METRIC_KEYS = ("train_reward", "test_reward", "epsilon", "critic_loss", "actor_loss", "trr_loss")
+
+
+@struct.dataclass
+class SeedState:
+    """Everything one seed carries between episodes."""
+
+    agent: Any  # the agent's params, targets, optimiser states
+    buffer: ReplayBuffer
+    key: jax.Array  # u32[2], this seed's stream for envs, exploration and sampling
+
+
+@struct.dataclass
+class RunnerState:
+    seeds: SeedState  # every leaf has a leading [num_seeds] axis
+    episode: jax.Array  # i32 scalar: episodes done, shared by all seeds
+
+
+class Trainer:
+    def __init__(self, config: TrainConfig, env=None):
+        config.validate()
+        self.config = config
+        self.env = env if env is not None else make_env(config)
+        self.agent = make_agent(config, self.env)
+
+    # SHAPES
+    def example_transition(self) -> Transition:
+        env, n = self.env, self.env.num_agents
+        return Transition(
+            obs=jnp.zeros((n, env.obs_dim), jnp.float32),
+            action=jnp.zeros((n,), jnp.int32),
+            kind=jnp.zeros((n,), jnp.int32),
+            param=jnp.zeros((n, env.num_kinds), jnp.float32),
+            neighbors=jnp.zeros((n, env.num_neighbors), jnp.int32),
+            neighbor_mask=jnp.zeros((n, env.num_neighbors), bool),
+            reward=jnp.zeros((n,), jnp.float32),
+            next_obs=jnp.zeros((n, env.obs_dim), jnp.float32),
+            terminal=jnp.zeros((), bool),
+        )
+
+    def buffer_bytes_per_seed(self) -> int:
+        return buffer_bytes(self.example_transition(), self.config.buffer_size)
+
+    def init_seed(self, key: jax.Array) -> SeedState:
+        """Independent streams per seed: init and the run's stream are split from the seed key."""
+        k_init, k_run = jax.random.split(key)
+        buffer = init_buffer(self.example_transition(), self.config.buffer_size)
+        return SeedState(agent=self.agent.init(k_init), buffer=buffer, key=k_run)
+
+    def init(self, seeds: Sequence[int]) -> RunnerState:
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+        return RunnerState(
+            seeds=jax.jit(jax.vmap(self.init_seed))(keys), episode=jnp.zeros((), jnp.int32)
+        )
+
+    # COLLECT
+    def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool):
+        """One episode of `max_steps` steps. Steps after a true termination are marked invalid
+        (fixed shapes); o′ is the observation the step returned, before any reset.
+
+        -> (transitions with leading [T], valid bool[T], episode reward = mean over agents of the
+        undiscounted return)
+        """
+        env = self.env
+        k_reset, k_steps = jax.random.split(key)
+        obs, env_state = env.reset(k_reset)
+        neighbors, mask = env.graph(env_state)
+
+        def step(carry, k):
+            env_state, obs, neighbors, mask, alive = carry
+            k_act, k_env = jax.random.split(k)
+            action, action_id = self.agent.act(
+                agent_state, obs, neighbors, mask, env_state, k_act, epsilon, greedy
+            )
+            next_obs, env_state, reward, done, info = env.step(k_env, env_state, action)
+            transition = Transition(
+                obs=obs,
+                action=action_id,
+                kind=action.kind,
+                param=action.param,
+                neighbors=neighbors,
+                neighbor_mask=mask,
+                reward=reward,
+                next_obs=next_obs,
+                terminal=info["terminated"],
+            )
+            carry = (env_state, next_obs, info["neighbors"], info["neighbor_mask"], alive & ~done)
+            return carry, (transition, alive)
+
+        init = (env_state, obs, neighbors, mask, jnp.ones((), bool))
+        _, (traj, valid) = jax.lax.scan(step, init, jax.random.split(k_steps, env.max_steps))
+        returns = jnp.sum(traj.reward * valid[:, None], axis=0)
+        return traj, valid, jnp.mean(returns)
+
+    def evaluate(self, agent_state, key: jax.Array) -> jax.Array:
+        """The paper's "test" reward: mean over `eval_episodes` greedy episodes (no ε)."""
+        keys = jax.random.split(key, self.config.eval_episodes)
+        rewards = jax.vmap(lambda k: self.rollout(agent_state, k, 0.0, True)[2])(keys)
+        return jnp.mean(rewards)
+
+    # UPDATE
+    def learn(self, agent_state, buffer: ReplayBuffer, key: jax.Array):
+        """`epoch` gradient steps, each on `batch_size` transitions sampled uniformly."""
+
+        def one(agent_state, k):
+            k_sample, k_update = jax.random.split(k)
+            batch = sample(buffer, k_sample, self.config.batch_size)
+            return self.agent.update(agent_state, batch, k_update)
+
+        agent_state, losses = jax.lax.scan(
+            one, agent_state, jax.random.split(key, self.config.epoch)
+        )
+        return agent_state, jax.tree.map(jnp.mean, losses)
+
+    def episode(self, seed: SeedState, episode: jax.Array):
+        """One training episode of one seed; `episode` must be shared (unbatched) across seeds."""
+        c = self.config
+        key, k_collect, k_learn, k_eval = jax.random.split(seed.key, 4)
+        eps = epsilon_schedule(c, episode)
+        traj, valid, train_reward = self.rollout(seed.agent, k_collect, eps, False)
+        buffer = add(seed.buffer, traj, valid)
+        nan_losses = {k: jnp.full((), jnp.nan, jnp.float32) for k in METRIC_KEYS[3:]}
+        agent, losses = jax.lax.cond(
+            (episode >= c.warmup_episodes) & c.learns,
+            lambda: self.learn(seed.agent, buffer, k_learn),
+            lambda: (seed.agent, nan_losses),
+        )
+        is_eval = ((episode + 1) % c.eval_every == 0) | (episode == c.episodes - 1)
+        test_reward = jax.lax.cond(
+            is_eval,
+            lambda: self.evaluate(agent, k_eval),
+            lambda: jnp.full((), jnp.nan, jnp.float32),
+        )
+        metrics = {
+            "train_reward": train_reward.astype(jnp.float32),
+            "test_reward": test_reward.astype(jnp.float32),
+            "epsilon": eps,
+            **losses,
+        }
+        return SeedState(agent=agent, buffer=buffer, key=key), metrics
+
+    @partial(jax.jit, static_argnums=(0, 2), donate_argnums=1)
+    def train_chunk(self, state: RunnerState, num_episodes: int):
+        """Scan `num_episodes` episodes for every seed -> (state, metrics f[num_episodes, seeds])."""
+
+        def body(carry, _):
+            seeds, episode = carry
+            seeds, metrics = jax.vmap(self.episode, in_axes=(0, None))(seeds, episode)
+            return (seeds, episode + 1), metrics
+
+        (seeds, episode), metrics = jax.lax.scan(
+            body, (state.seeds, state.episode), None, length=num_episodes
+        )
+        return RunnerState(seeds=seeds, episode=episode), metrics
+
+
+def make_train(env, config: TrainConfig):
+    """A pure `train(key) -> (SeedState, metrics f[episodes])` running the whole schedule of one
+    seed in one program; vmap it over keys for several seeds."""
+    trainer = Trainer(config, env)
+
+    def train(key: jax.Array):
+        def body(carry, _):
+            seed, episode = carry
+            seed, metrics = trainer.episode(seed, episode)
+            return (seed, episode + 1), metrics
+
+        init = (trainer.init_seed(key), jnp.zeros((), jnp.int32))
+        (seed, _), metrics = jax.lax.scan(body, init, None, length=config.episodes)
+        return seed, metrics
+
+    return train
