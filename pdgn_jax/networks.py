@@ -95,7 +95,7 @@ class Actor(nn.Module):
     def __call__(self, obs: jax.Array, neighbors: jax.Array, mask: jax.Array):
         h = MLP(self.encoder_hidden, self.encoder_out, activate_final=True, name="encoder")(obs)
         features, attentions = [h], []
-        for layer in range(self.n_conv):
+        for _ in range(self.n_conv):
             kernel = RelationKernel(self.conv_hidden, self.encoder_out, self.heads)
             h, attention = kernel(h, neighbors, mask)
             features.append(h)

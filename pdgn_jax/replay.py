@@ -1,4 +1,4 @@
-"""A fixed-capacity ring buffer of transitions, a pytree that lives in the scan carry (one per seed).
+"""A fixed-capacity ring buffer of transitions: a pytree in the scan carry, one per seed.
 
 A transition holds all N agents of one env step: (O, A, X, C, R, O′) of Algorithm 1 plus the
 terminal flag. One graph C_t is stored per transition and reused for o′ in the TD target and in TRR

@@ -172,7 +172,7 @@ class Trainer:
 
     @partial(jax.jit, static_argnums=(0, 2), donate_argnums=1)
     def train_chunk(self, state: RunnerState, num_episodes: int):
-        """Scan `num_episodes` episodes for every seed -> (state, metrics f[num_episodes, seeds])."""
+        """Scan `num_episodes` episodes of every seed -> (state, metrics f[num_episodes, seeds])."""
 
         def body(carry, _):
             seeds, episode = carry
