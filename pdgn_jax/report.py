@@ -105,9 +105,14 @@ def _read_json(path: Path) -> dict:
 
 
 def find_runs(root: Path) -> list[Path]:
-    """Every folder below root (root included) holding a config.json, outside checkpoints/."""
-    found = [p.parent for p in root.rglob("config.json") if "checkpoints" not in p.parts]
-    return sorted(p for p in found if not any(part.startswith(".") for part in p.parts[1:]))
+    """Every folder below root (root included) holding a config.json, outside checkpoints/ and
+    hidden folders (judged below root only, so a root under ~/.cache still works)."""
+    found = []
+    for p in root.rglob("config.json"):
+        inner = p.relative_to(root).parts[:-1]
+        if "checkpoints" not in inner and not any(part.startswith(".") for part in inner):
+            found.append(p.parent)
+    return sorted(found)
 
 
 def load_run(path: Path) -> Run:
@@ -160,6 +165,18 @@ def incomplete_reasons(run: Run) -> list[str]:
     if total and min(logged.values(), default=0) < total:
         reasons.append(f"metrics.jsonl holds {min(logged.values())} of {total} episodes")
     return reasons
+
+
+def _summary_disagrees(run: Run) -> bool:
+    """A finished run's summary must restate its last evaluations (a trainer bug otherwise)."""
+    finals = (run.summary or {}).get("final_test_reward")
+    if not isinstance(finals, list) or len(finals) != len(run.seeds):
+        return False
+    last = [run.test[s][1][-1] if len(run.test[s][1]) else None for s in run.seeds]
+    return any(
+        (a is None) != (b is None) or (a is not None and not math.isclose(a, b, rel_tol=1e-6))
+        for a, b in zip(finals, last)
+    )
 
 
 @dataclass
@@ -216,6 +233,11 @@ def collect(runs: list[Run], final_window: int, allow_mixed: bool) -> tuple[list
         if not any(len(r.test[s][0]) for s in r.seeds):
             warnings.append(f"{r.path} ({display_name(r.algo)}): no evaluation rows yet; skipped")
             continue
+        if _summary_disagrees(r):
+            warnings.append(
+                f"{r.path}: summary.json final_test_reward differs from the last evaluation in "
+                "metrics.jsonl; the report uses metrics.jsonl"
+            )
         reasons = incomplete_reasons(r)
         if reasons:
             warnings.append(

@@ -155,6 +155,15 @@ def test_different_budgets_and_presets_warn(tmp_path):
     assert any("final evaluations are at different episodes" in w for w in found)
 
 
+def test_summary_disagreeing_with_metrics_warns(tmp_path):
+    run = write_run(tmp_path / "pdgn", "pdgn", PDGN)
+    summary = json.loads((run / "summary.json").read_text())
+    assert warnings_of(tmp_path) == []
+    summary["final_test_reward"][2] = 0.0
+    (run / "summary.json").write_text(json.dumps(summary))
+    assert any("summary.json final_test_reward differs" in w for w in warnings_of(tmp_path))
+
+
 def test_run_without_evaluations_is_skipped(tmp_path):
     experiment(tmp_path)
     write_run(tmp_path / "pdgn-r", "pdgn-r", PDGN, episodes_done=3, status="interrupted")
@@ -178,6 +187,13 @@ def test_same_algorithm_twice(tmp_path):
     write_run(tmp_path / "d", "pdgn", [0.0], seeds=[7], extra_config={"gamma": 0.99})
     with pytest.raises(report.ReportError, match=r"configs differ in \['gamma'\]"):
         report.build_report(tmp_path)
+
+
+def test_runs_found_below_hidden_root_but_not_in_checkpoints(tmp_path):
+    root = experiment(tmp_path / ".cache" / "exp")
+    write_run(root / "pdgn" / "checkpoints" / "5", "pdqn", PDQN)  # not a run
+    write_run(root / ".trash" / "old", "dqn", DQN)
+    assert report.find_runs(root) == [root / n for n in ("dqn", "pdgn", "pdqn")]
 
 
 def test_missing_or_empty_dir(tmp_path):
