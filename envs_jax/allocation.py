@@ -30,7 +30,6 @@ cannot all be met, the total deficit Σ_j max(0, demand_j − load_j) is minimis
 
 from __future__ import annotations
 
-import itertools
 from typing import NamedTuple
 
 import jax
@@ -41,6 +40,7 @@ from scipy.optimize import linear_sum_assignment
 
 _BIG_D = 1 << 20  # deficit weight of a missing edge; larger than any simple cycle's sum
 _HALL_MAX_TARGETS = 12  # Hall's condition enumerates 2^M target subsets
+_MAX_TARGETS = 30  # the swap phase marks visited nodes (M + 1 of them) in an int32 bitmask
 
 
 @struct.dataclass
@@ -104,28 +104,32 @@ def _posterior_prices(c, valid, demand, alive, params: CppcGsParams) -> jax.Arra
     """Prices f[M] after max_iter posterior-correction sweeps; c: normalised cost f[N, M]."""
     n_iter = params.max_iter
     dt = c.dtype
-    d = demand.astype(dt)
-    log_d = jnp.log(d + params.delta)
+    # work on [M, N]: the softmax then reduces over the leading axis, 2–3× faster on CPU than a
+    # reduction over a minor axis of size M
+    c, valid = c.T, valid.T
+    log_d = jnp.log(demand.astype(dt) + params.delta)
 
     def sweep(t, p):
         frac = t / max(n_iter - 1, 1)
         beta = params.beta0 * (params.alpha / params.beta0) ** frac
-        logits = jnp.where(valid, beta * (p[None, :] - c), -1e30)
-        conf = jax.nn.softmax(logits, axis=1) * valid  # stranded rows become all zero
-        load = conf.sum(axis=0)
+        logits = jnp.where(valid, beta * (p[:, None] - c), -1e30)
+        conf = jax.nn.softmax(logits, axis=0) * valid  # stranded agents' columns become zero
+        load = conf.sum(axis=1)
         step = params.step_scale * (log_d - jnp.log(load + params.delta)) / beta
         return jnp.where(alive, jnp.maximum(p + step, 0.0), 0.0)
 
-    return jax.lax.fori_loop(0, n_iter, sweep, jnp.zeros(c.shape[1], dt))
+    return jax.lax.fori_loop(0, n_iter, sweep, jnp.zeros(c.shape[0], dt))
 
 
 def _hall_defect(valid: jax.Array, need: jax.Array) -> jax.Array:
     """max(0, max over target subsets S of Σ_S need − #agents with a valid target in S): the least
     total deficit (König–Ore defect form of Hall's theorem). valid: bool[N, M], need: i32[M]."""
     m = valid.shape[1]
-    bits = np.array(list(itertools.product([0, 1], repeat=m))[1:], np.int32)  # [2^M − 1, M]
-    touches = (valid.astype(jnp.int32) @ bits.T) > 0  # [N, S]
-    gap = bits @ need - touches.sum(axis=0)
+    subsets = np.arange(1, 2**m, dtype=np.int32)  # bit j set = target j in S
+    bits = (subsets[:, None] >> np.arange(m)) & 1  # [2^M − 1, M]
+    code = jnp.sum(valid.astype(jnp.int32) << jnp.arange(m, dtype=jnp.int32), axis=1)  # [N]
+    touches = (code[:, None] & subsets[None, :]) != 0  # [N, 2^M − 1]
+    gap = jnp.asarray(bits) @ need - touches.sum(axis=0)
     return jnp.maximum(gap.max(), 0).astype(jnp.int32)
 
 
@@ -197,19 +201,17 @@ def _best_cycle(c, valid, need, assign, tol):
     lengths = jnp.arange(1, L + 1, dtype=jnp.int32)[:, None] * jnp.ones((1, s), jnp.int32)
     starts = jnp.ones((L, 1), jnp.int32) * jnp.arange(s, dtype=jnp.int32)[None, :]  # [L, S]
 
-    def back(t, carry):
-        node, frm, to = carry
-        level = lengths - 1 - t  # predecessor table of the remaining walk length
-        on = level >= 0
-        prev = preds[jnp.maximum(level, 0), starts, node]
-        frm = frm.at[:, :, t].set(jnp.where(on, prev, -1))
-        to = to.at[:, :, t].set(jnp.where(on, node, -1))
-        return jnp.where(on, prev, node), frm, to
+    def back(t, carry):  # one step back along every walk at once; a node seen twice => not simple
+        node, seen, simple = carry
+        on = lengths - 1 - t >= 0
+        bit = jnp.left_shift(1, node)
+        simple = simple & ~(on & ((seen & bit) != 0))
+        seen = jnp.where(on, seen | bit, seen)
+        prev = preds[jnp.maximum(lengths - 1 - t, 0), starts, node]
+        return jnp.where(on, prev, node), seen, simple
 
-    neg1 = -jnp.ones((L, s, L), jnp.int32)
-    _, frm, to = jax.lax.fori_loop(0, L, back, (starts, neg1, neg1))
-    visits = (to[..., None] == jnp.arange(s)).sum(axis=2)  # [L, S, S]
-    simple = jnp.all(visits <= 1, axis=-1)
+    init = (starts, jnp.zeros((L, s), jnp.int32), jnp.ones((L, s), bool))
+    _, _, simple = jax.lax.fori_loop(0, L, back, init)
     cyc_d = jnp.diagonal(dds, axis1=1, axis2=2)  # [L, S]
     cyc_c = jnp.diagonal(dcs, axis1=1, axis2=2)
     improving = (cyc_d < 0) | ((cyc_d == 0) & (cyc_c < -tol))
@@ -218,8 +220,18 @@ def _best_cycle(c, valid, need, assign, tol):
     key_c = jnp.where(cand & (key_d == key_d.min()), cyc_c.reshape(-1), inf)
     pick = jnp.argmin(key_c)
     found = cand.any()
-    frm = frm.reshape(L * s, L)[pick]
-    to = to.reshape(L * s, L)[pick]
+    k, start = pick // s + 1, pick % s
+
+    def edges(t, carry):  # the picked walk's edges, last first
+        node, frm, to = carry
+        on = t < k
+        prev = preds[jnp.maximum(k - 1 - t, 0), start, node]
+        frm = frm.at[t].set(jnp.where(on, prev, -1))
+        to = to.at[t].set(jnp.where(on, node, -1))
+        return jnp.where(on, prev, node), frm, to
+
+    neg1 = -jnp.ones(L, jnp.int32)
+    _, frm, to = jax.lax.fori_loop(0, L, edges, (start.astype(jnp.int32), neg1, neg1))
     return _Cycle(found, frm, to, key_d[pick], key_c[pick], agent)
 
 
@@ -271,6 +283,8 @@ def cppc_gs(
     -> (assign i32[N] (−1 for stranded agents: no alive authorised target), CppcGsDiagnostics)
     """
     cost = jnp.asarray(cost)
+    if cost.shape[1] > _MAX_TARGETS:
+        raise ValueError(f"cppc_gs supports at most {_MAX_TARGETS} targets, got {cost.shape[1]}")
     if not jnp.issubdtype(cost.dtype, jnp.floating):
         cost = cost.astype(jnp.float32)
     n, m = cost.shape

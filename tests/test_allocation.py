@@ -149,13 +149,12 @@ def test_target_destroyed_reallocates_without_recompiling():
     assert cppc_gs._cache_size() == compiled  # no recompilation, whatever `alive` holds
 
 
-def test_single_call_matches_vmapped():
-    inst = sample(np.random.default_rng(5), 4, "types", "box")
-    a_b, d_b = batched(*inst, CppcGsParams())
-    for b in range(4):
+def test_single_call_matches_vmapped(solved):
+    inst, assign, diag, _ = solved
+    for b in range(3):
         a, d = cppc_gs(*(x[b] for x in inst))
-        np.testing.assert_array_equal(a, a_b[b])
-        np.testing.assert_allclose(d.cost, d_b.cost[b], rtol=1e-6)
+        np.testing.assert_array_equal(a, assign[b])
+        np.testing.assert_allclose(d.cost, diag.cost[b], rtol=1e-6)
 
 
 # ---------------------------------------------------------------- hand-computed tiny cases
@@ -170,24 +169,25 @@ def test_tiny_demand_forces_expensive_agent():
 
 
 def test_tiny_pair_swap():
-    # both agents prefer target 0; each target needs one: agent 1 is far worse at target 1
-    cost = np.array([[1, 2], [1, 10]], np.float32)
-    assign, diag = cppc_gs(cost, np.ones((2, 2), bool), np.array([1, 1]), np.ones(2, bool))
-    np.testing.assert_array_equal(assign, [1, 0])
-    assert float(diag.cost) == 3.0
+    # every agent prefers target 0, which target 1 (demand 1) must take one from: agent 0 is the
+    # one it costs least to move (2 − 1 < 10 − 1 < 20 − 5)
+    cost = np.array([[1, 2], [1, 10], [5, 20]], np.float32)
+    assign, diag = cppc_gs(cost, np.ones((3, 2), bool), np.array([1, 1]), np.ones(2, bool))
+    np.testing.assert_array_equal(assign, [1, 0, 0])
+    assert float(diag.cost) == 8.0
 
 
+@jax.jit
 def _swap_from(cost, auth, demand, start):
-    valid = jnp.asarray(auth)
-    c = _normalised_cost(jnp.asarray(cost, jnp.float32), valid)
-    need = jnp.asarray(demand, jnp.int32)
-    return _greedy_swap(c, valid, need, jnp.asarray(start, jnp.int32), CppcGsParams())
+    """Greedy swapping alone, from a given assignment."""
+    c = _normalised_cost(jnp.asarray(cost, jnp.float32), auth)
+    return _greedy_swap(c, auth, jnp.asarray(demand, jnp.int32), start, CppcGsParams())
 
 
 def test_tiny_three_cycle_only_improvement():
     # from [1, 2, 0] (cost 3) no pair swap or move improves; only the 3-rotation to [0, 1, 2] does
     cost = np.array([[0, 1, 9], [9, 0, 1], [1, 9, 0]], np.float32)
-    st = _swap_from(cost, np.ones((3, 3), bool), [1, 1, 1], [1, 2, 0])
+    st = _swap_from(cost, np.ones((3, 3), bool), np.ones(3), np.array([1, 2, 0]))
     np.testing.assert_array_equal(st.assign, [0, 1, 2])
     assert int(st.swaps) == 1 and int(st.moved) == 3 and bool(st.done)
 
@@ -196,7 +196,7 @@ def test_tiny_repair_chain():
     # target 2 is short; only agent 1 may serve it, so the chain 0 → 1 → 2 must move two agents
     auth = np.array([[1, 1, 0], [0, 1, 1], [1, 0, 0]], bool)
     cost = np.ones((3, 3), np.float32)
-    st = _swap_from(cost, auth, [1, 1, 1], [0, 1, 0])
+    st = _swap_from(cost, auth, np.ones(3), np.array([0, 1, 0]))
     np.testing.assert_array_equal(st.assign, [1, 2, 0])
     assert int(st.swaps) == 1 and int(st.moved) == 2
     assign, diag = cppc_gs(cost, auth, np.array([1, 1, 1]), np.ones(3, bool))
