@@ -279,8 +279,9 @@ def cppc_gs(
 ) -> tuple[jax.Array, CppcGsDiagnostics]:
     """Allocate agents to targets (SPEC §7). Pure, jittable, vmappable; fixed shapes.
 
-    cost: f[N, M], authorized: bool[N, M], demand: i32[M], alive: bool[M]
-    -> (assign i32[N] (−1 for stranded agents: no alive authorised target), CppcGsDiagnostics)
+    cost: f[N, M] (a non-finite entry forbids the pair), authorized: bool[N, M], demand: i32[M],
+    alive: bool[M] -> (assign i32[N], CppcGsDiagnostics); assign is −1 for a stranded agent, one
+    with no alive authorised target.
     """
     cost = jnp.asarray(cost)
     if cost.shape[1] > _MAX_TARGETS:
@@ -289,7 +290,8 @@ def cppc_gs(
         cost = cost.astype(jnp.float32)
     n, m = cost.shape
     alive = jnp.asarray(alive, bool)
-    valid = jnp.asarray(authorized, bool) & alive[None, :]
+    # a non-finite cost marks the pair unusable, like a missing authorisation
+    valid = jnp.asarray(authorized, bool) & alive[None, :] & jnp.isfinite(cost)
     stranded = ~valid.any(axis=1)
     demand = jnp.maximum(jnp.asarray(demand, jnp.int32), 0)
     need = jnp.where(alive, demand, -1)  # −1 marks a dead target for the swap graph
@@ -344,7 +346,7 @@ def optimal_assignment(cost, authorized, demand, alive) -> tuple[np.ndarray, boo
     cost = np.asarray(cost, np.float64)
     n, m = cost.shape
     alive = np.asarray(alive, bool)
-    valid = np.asarray(authorized, bool) & alive[None, :]
+    valid = np.asarray(authorized, bool) & alive[None, :] & np.isfinite(cost)
     demand = np.maximum(np.asarray(demand, np.int64), 0)
     rows = np.flatnonzero(valid.any(axis=1))
     assign = -np.ones(n, np.int64)

@@ -219,6 +219,17 @@ def test_tiny_infeasible_and_stranded():
     assert not feas and best == float(diag.cost) == 0 + 3 + 7
 
 
+def test_non_finite_cost_forbids_the_pair():
+    # agent 0 would be the cheapest at target 1, but its cost there is inf; agent 2 has none usable
+    cost = np.array([[np.inf, 0], [1, 1], [np.nan, np.inf]], np.float32)
+    assign, diag = cppc_gs(cost, np.ones((3, 2), bool), np.array([0, 2]), np.ones(2, bool))
+    np.testing.assert_array_equal(assign, [1, 1, -1])
+    assert float(diag.cost) == 1.0 and bool(diag.feasible)
+    ref, feas, best = optimal_assignment(cost, np.ones((3, 2), bool), [0, 2], np.ones(2, bool))
+    np.testing.assert_array_equal(ref, [1, 1, -1])
+    assert feas and best == 1.0
+
+
 def test_all_targets_dead():
     cost = np.ones((4, 3), np.float32)
     assign, diag = cppc_gs(cost, np.ones((4, 3), bool), np.array([1, 1, 1]), np.zeros(3, bool))
