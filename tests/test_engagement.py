@@ -1,0 +1,592 @@
+"""The target-engagement env (SPEC §5.2): kinematics, fire control, Table 1 rewards, reallocation,
+observation layout, spawn constraints, robustness and the SPEC §3 contract."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs_jax
+from envs_jax import AutoReset, ConfigError, HybridAction
+from envs_jax import engagement_rewards as rw
+from envs_jax.engagement import REWARD_TERMS
+from envs_jax.engagement_dynamics import authorization, unicycle_step
+from envs_jax.engagement_obs import observe
+from envs_jax.fire import FRATRICIDE, HIT, MISS, NO_FIRE, ray_circle_entry
+
+KEY = jax.random.PRNGKey(0)
+# A tiny, deterministic env for constructed states: targets do not random-walk.
+SMALL = dict(
+    num_agents=6,
+    num_targets=2,
+    target_hp=(3, 2),
+    demand=(3, 2),
+    num_obstacles=2,
+    max_steps=20,
+    target_accel_std=0.0,
+)
+ENV = envs_jax.make("engagement", **SMALL)
+STEP = jax.jit(ENV.step)
+RESET = jax.jit(ENV.reset)
+FAR = [(40.0, 5.0 + 6 * i) for i in range(6)]  # parking spots: > R_com apart, far from the action
+
+
+def make_state(env=ENV, agents=None, heading=None, speed=None, targets=None, **fields):
+    """A reset state with the given agents/targets/obstacles; the rest parked far away."""
+    _, s = RESET(KEY) if env is ENV else jax.jit(env.reset)(KEY)
+    n = env.num_agents
+    pos = np.array(FAR[:n] if n <= len(FAR) else s.agent_pos)
+    for i, p in (agents or {}).items():
+        pos[i] = p
+    head = np.zeros(n) if heading is None else np.asarray(heading, float)
+    spd = np.full(n, env.config.v_min) if speed is None else np.asarray(speed, float)
+    s = s.replace(
+        agent_pos=jnp.asarray(pos, jnp.float32),
+        agent_heading=jnp.asarray(head, jnp.float32),
+        agent_speed=jnp.asarray(spd, jnp.float32),
+        obstacle_pos=jnp.array([[45.0, 45.0], [45.0, 38.0]]),
+        obstacle_radius=jnp.array([1.0, 1.0]),
+        target_vel=jnp.zeros((env.config.num_targets, 2)),
+    )
+    if targets is None:  # out of the way of everything the tests construct
+        targets = [(5.0, 45.0), (15.0, 45.0)][: env.config.num_targets]
+    s = s.replace(target_pos=jnp.asarray(targets, jnp.float32))
+    return s.replace(**{k: jnp.asarray(v) for k, v in fields.items()})
+
+
+def action(kind, param, n=6):
+    """kind i32[N]; param: the chosen kind's parameter f[N] (copied into every column)."""
+    param = jnp.asarray(param, jnp.float32)
+    return HybridAction(jnp.asarray(kind, jnp.int32), jnp.tile(param[:, None], (1, 3)))
+
+
+TURN0 = action([1] * 6, [0.0] * 6)  # go straight: turn at rate 0
+
+
+def fire_only(i, phi=0.0):
+    kind = [1] * 6
+    kind[i] = 2
+    param = [0.0] * 6
+    param[i] = phi
+    return action(kind, param)
+
+
+# CONTRACT ----------------------------------------------------------------------------------------
+
+
+def test_default_attributes_match_the_paper():
+    env = envs_jax.make("engagement")
+    assert (env.num_agents, env.obs_dim, env.num_kinds, env.max_steps) == (60, 65, 3, 400)
+    assert env.kind_names == ("accelerate", "turn", "fire") and env.num_neighbors == 7
+    np.testing.assert_allclose(env.param_low, [-20, -5, -math.pi / 4], rtol=1e-6)
+    np.testing.assert_allclose(env.param_high, [20, 5, math.pi / 4], rtol=1e-6)
+    assert env.kind_has_param.tolist() == [True, True, True]
+    c = env.config
+    assert (c.target_hp, c.demand, c.num_obstacles, c.map_size) == (
+        (500, 200, 200),
+        (10, 15, 20),
+        4,
+        50.0,
+    )
+    assert (c.dt, c.comm_radius, c.target_radius, c.hit_range) == (0.05, 3.0, 1.5, 5.0)
+    assert (c.v_min, c.v_max, c.r_min) == (5.0, 10.0, 0.2)
+
+
+@pytest.mark.parametrize(
+    "overrides, words",
+    [
+        ({"target_hp": (1, 2)}, ["target_hp", "num_targets=3"]),
+        ({"num_targets": 2}, ["target_hp", "demand"]),
+        ({"demand": (1, 2, 3, 4)}, ["demand"]),
+        ({"rally_point": "north"}, ["rally_point", "centroid", "center"]),
+        ({"v_min": 12.0}, ["v_min"]),
+        ({"num_agent": 5}, ["num_agent", "num_agents"]),
+        ({"mission": 1}, ["mission", "bool"]),
+    ],
+)
+def test_config_errors_are_one_line(overrides, words):
+    with pytest.raises(ConfigError) as err:
+        envs_jax.make("engagement", **overrides)
+    msg = str(err.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_step_outputs_shapes_and_reward_is_the_sum_of_terms():
+    obs, s = RESET(KEY)
+    assert obs.shape == (6, ENV.obs_dim) and obs.dtype == jnp.float32
+    assert ENV.obs_dim == 65
+    nb, mask = ENV.graph(s)
+    assert nb.shape == mask.shape == (6, 7) and nb.dtype == jnp.int32
+    a = ENV.sample_action(KEY)
+    obs2, s2, r, done, info = STEP(KEY, s, a)
+    assert obs2.shape == (6, 65) and r.shape == (6,) and done.shape == () and done.dtype == bool
+    for k in ("terminated", "truncated", "reallocated", "rally"):
+        assert info[k].shape == () and info[k].dtype == bool
+    nb2, mask2 = ENV.graph(s2)
+    np.testing.assert_array_equal(info["neighbors"], nb2)
+    np.testing.assert_array_equal(info["neighbor_mask"], mask2)
+    total = sum(info[k] for k in REWARD_TERMS)
+    np.testing.assert_allclose(r, total, rtol=1e-6, atol=1e-6)
+    assert int(s2.t) == 1
+
+
+def test_float64_end_to_end_under_x64():
+    # eval_shape traces reset and step under x64 without compiling them again
+    with jax.enable_x64(True):
+        obs, s = jax.eval_shape(ENV.reset, KEY)
+        a = jax.eval_shape(ENV.sample_action, KEY)
+        obs2, s2, r, _, info = jax.eval_shape(ENV.step, KEY, s, a)
+    floats = [obs, obs2, r, s2.agent_pos, s2.agent_speed, s2.target_pos, s2.obstacle_radius]
+    floats += [info[k] for k in REWARD_TERMS]
+    assert {x.dtype for x in floats} == {jnp.dtype("float64")}
+    assert s2.target_hp.dtype == s2.assignment.dtype == jnp.int32
+    assert jnp.zeros(()).dtype == jnp.float32
+
+
+def test_no_recompilation_when_targets_die():
+    _, s = RESET(KEY)
+    one_dead = s.replace(target_alive=jnp.array([False, True]), target_hp=jnp.array([0, 2]))
+    all_dead = s.replace(target_alive=jnp.array([False, False]), target_hp=jnp.array([0, 0]))
+    before = STEP._cache_size()
+    for state in (s, one_dead, all_dead):
+        out = STEP(KEY, state, ENV.sample_action(KEY))
+        assert out[0].shape == (6, 65) and out[1].target_pos.shape == (2, 2)
+    assert STEP._cache_size() == before == 1
+
+
+# KINEMATICS (Eq. 9-10) ---------------------------------------------------------------------------
+
+
+def test_unicycle_order_and_bounds_by_hand():
+    c = ENV.config
+    pos = jnp.array([[10.0, 10.0], [20.0, 20.0], [30.0, 30.0]])
+    speed = jnp.array([5.0, 9.0, 6.0])
+    heading = jnp.array([0.0, 0.0, 1.0])
+    accel = jnp.array([20.0, 1e6, -1e6])
+    omega = jnp.array([2.0, -1e6, 0.0])
+    p, v, th = unicycle_step(pos, speed, heading, accel, omega, c)
+    # v first: 5 + 20·0.05 = 6; 9 + 1 → 10 (a clipped to 20); 6 − 1 → 5 (v_min)
+    np.testing.assert_allclose(v, [6.0, 10.0, 5.0], rtol=1e-6)
+    # then θ: ω clipped to min(5, v/0.2) = 5
+    np.testing.assert_allclose(th, [0.1, -0.25, 1.0], rtol=1e-6)
+    # then the position with the new v and θ
+    want = np.array(pos) + (np.array(v) * np.stack([np.cos(th), np.sin(th)]) * 0.05).T
+    np.testing.assert_allclose(p, want, rtol=1e-6)
+
+
+def test_turn_rate_bound_v_over_rmin_is_active_when_smaller():
+    # With R_min = 2 the bound v/R_min = 2.5..5 rad/s is tighter than ω_max = 5.
+    env = envs_jax.make("engagement", **{**SMALL, "r_min": 2.0})
+    rng = np.random.default_rng(0)
+    n = 1000
+    pos = jnp.asarray(rng.uniform(10, 40, (n, 2)), jnp.float32)
+    speed = jnp.asarray(rng.uniform(5, 10, n), jnp.float32)
+    heading = jnp.asarray(rng.uniform(-3, 3, n), jnp.float32)
+    accel = jnp.asarray(rng.uniform(-50, 50, n), jnp.float32)
+    omega = jnp.asarray(rng.uniform(-50, 50, n), jnp.float32)
+    p, v, th = unicycle_step(pos, speed, heading, accel, omega, env.config)
+    assert float(v.min()) >= 5.0 and float(v.max()) <= 10.0
+    turned = np.abs(np.asarray(rw_wrap(th - heading))) / 0.05
+    assert np.all(turned <= np.asarray(v) / 2.0 + 1e-3)
+    assert np.any(turned > 2.4)  # the bound is reached, not merely respected
+
+
+def rw_wrap(x):
+    return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_kinds_not_chosen_are_zero():
+    s = make_state(speed=[7.0] * 6, heading=[0.5] * 6)
+    # accelerate with a = 10: θ unchanged; turn with ω = 2: v unchanged; fire: neither
+    a = HybridAction(jnp.array([0, 1, 2, 0, 1, 2]), jnp.tile(jnp.array([[10.0, 2.0, 0.3]]), (6, 1)))
+    _, s2, _, _, _ = STEP(KEY, s, a)
+    np.testing.assert_allclose(s2.agent_speed, [7.5, 7, 7, 7.5, 7, 7], rtol=1e-6)
+    np.testing.assert_allclose(s2.agent_heading, [0.5, 0.6, 0.5, 0.5, 0.6, 0.5], rtol=1e-6)
+
+
+def test_agents_are_kept_in_the_map_and_turned_back():
+    s = make_state(agents={0: (49.95, 20.0), 1: (20.0, 0.05)}, heading=[0.3, -1.2, 0, 0, 0, 0])
+    _, s2, *_ = STEP(KEY, s, TURN0)
+    assert float(s2.agent_pos[0, 0]) == pytest.approx(49.9)
+    assert math.cos(float(s2.agent_heading[0])) < 0  # now flying back into the map
+    assert float(s2.agent_pos[1, 1]) == pytest.approx(0.1)
+    assert math.sin(float(s2.agent_heading[1])) > 0
+
+
+# FIRE --------------------------------------------------------------------------------------------
+
+
+def test_ray_circle_entry_matches_dense_sampling():
+    rng = np.random.default_rng(1)
+    n, c = 100, 5
+    origin = rng.uniform(0, 10, (n, 2))
+    ang = rng.uniform(-np.pi, np.pi, n)
+    direction = np.stack([np.cos(ang), np.sin(ang)], 1)
+    center = rng.uniform(0, 10, (c, 2))
+    radius = rng.uniform(0.2, 2, c)
+    got = np.asarray(
+        ray_circle_entry(
+            jnp.asarray(origin), jnp.asarray(direction), 5.0, jnp.asarray(center),
+            jnp.asarray(radius), jnp.ones((n, c), bool),
+        )
+    )  # fmt: skip
+    s = np.linspace(0, 5, 4001)
+    pts = origin[:, None, None, :] + s[None, :, None, None] * direction[:, None, None, :]
+    inside = np.linalg.norm(pts - center[None, None], axis=-1) <= radius[None, None]  # [n, S, c]
+    first = np.where(inside.any(1), s[np.argmax(inside, axis=1)], np.inf)
+    assert np.array_equal(np.isfinite(got), np.isfinite(first))
+    fin = np.isfinite(got)
+    np.testing.assert_allclose(got[fin], first[fin], atol=5 / 4000 + 1e-5)
+
+
+@pytest.mark.parametrize(
+    "friend, expected",
+    [((13.0, 10.0), HIT), ((11.5, 10.0), FRATRICIDE)],  # target surface at 2.5 m, friend at 2.9/1.4
+)
+def test_first_thing_on_the_ray_decides(friend, expected):
+    s = make_state(agents={0: (10.0, 10.0), 1: friend}, targets=[(14.0, 10.0), (30.0, 30.0)])
+    _, s2, r, _, info = STEP(KEY, s, fire_only(0))
+    assert int(info["fire_outcome"][0]) == expected
+    assert np.all(np.asarray(info["fire_outcome"][1:]) == NO_FIRE)
+    if expected == HIT:
+        assert s2.target_hp.tolist() == [2, 2] and int(info["hit_target"][0]) == 0
+        assert float(info["r_fratricide"][0]) == 0.0 and float(info["r_miss"][0]) == 0.0
+    else:
+        assert s2.target_hp.tolist() == [3, 2]
+        assert float(info["r_fratricide"][0]) == -10.0 and float(info["r_hit"][0]) == 0.0
+    assert float(info["r_fratricide"][1]) == 0.0  # the victim is not penalised
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["aim_offset_hits", "no_offset_misses", "obstacle_blocks", "out_of_range", "unauthorised"],
+)
+def test_hits_and_misses(case):
+    d = 3.0 / math.sqrt(2)
+    target = {"out_of_range": (16.6, 10.0)}.get(case, (13.0, 10.0))
+    if case in ("aim_offset_hits", "no_offset_misses"):
+        target = (10.0 + d, 10.0 + d)  # at 45°: perpendicular offset 2.12 > R_task for φ = 0
+    shooter = 4 if case == "unauthorised" else 0  # agent 4 is type 2: target 0 only
+    s = make_state(agents={shooter: (10.0, 10.0)}, targets=[(30.0, 30.0), target])
+    if case == "obstacle_blocks":
+        s = s.replace(obstacle_pos=jnp.array([[11.6, 10.0], [45.0, 38.0]]))
+    phi = math.pi / 4 if case == "aim_offset_hits" else 0.0
+    _, s2, _, _, info = STEP(KEY, s, fire_only(shooter, phi))
+    outcome = int(info["fire_outcome"][shooter])
+    if case == "aim_offset_hits":
+        assert outcome == HIT and s2.target_hp.tolist() == [3, 1]
+    else:
+        assert outcome == MISS and s2.target_hp.tolist() == [3, 2]
+        assert float(info["r_miss"][shooter]) == -2.0
+
+
+def test_hp_never_negative_and_a_dead_target_is_ignored():
+    # target 1 (HP 2) is hit by three shooters at once: HP 0, not −1, and destroyed. The
+    # shooters stand at azimuths 0, π/2, 5π/4 so that no ray meets another shooter.
+    t = np.array([20.0, 20.0])
+    agents = {0: (22.0, 20.0), 1: (20.0, 22.0), 2: (18.6, 18.6)}
+    heading = [math.pi, -math.pi / 2, math.pi / 4, 0, 0, 0]
+    s = make_state(agents=agents, heading=heading, targets=[(30.0, 40.0), t])
+    fire3 = action([2, 2, 2, 1, 1, 1], [0.0] * 6)
+    _, s2, _, _, info = STEP(KEY, s, fire3)
+    assert info["fire_outcome"][:3].tolist() == [HIT] * 3
+    assert s2.target_hp.tolist() == [3, 0] and s2.target_alive.tolist() == [True, False]
+    assert int(info["targets_destroyed"]) == 1
+    # the dead target is no longer on the ray: now a miss, HP stays 0
+    s3 = s2.replace(agent_pos=s.agent_pos, agent_heading=s.agent_heading)
+    _, s4, _, _, info = STEP(KEY, s3, fire3)
+    assert info["fire_outcome"][:3].tolist() == [MISS] * 3 and s4.target_hp.tolist() == [3, 0]
+
+
+# REALLOCATION (Algorithm 2) AND MISSION ----------------------------------------------------------
+
+
+def _kill_target_0(env):
+    """A state where agent 0 destroys target 0 (HP 1) this step, and the action doing it."""
+    s = make_state(
+        env,
+        agents={0: (10.0, 10.0)},
+        targets=[(13.0, 10.0), (30.0, 20.0)],
+        target_hp=jnp.array([1, 2]),
+        assignment=jnp.array([0, 0, 0, 1, 0, 0]),
+    )
+    return s, fire_only(0)
+
+
+def test_a_destroyed_target_triggers_exactly_one_reallocation():
+    s, fire = _kill_target_0(ENV)
+    flags = []
+    _, s, _, _, info = STEP(KEY, s, fire)
+    flags.append(bool(info["reallocated"]))
+    assert s.target_alive.tolist() == [False, True] and not bool(info["terminated"])
+    # every agent authorised for target 1 (types 0, 1) now holds it; type 2 has none left
+    assert s.assignment.tolist() == [1, 1, 1, 1, -1, -1]
+    for t in range(5):
+        _, s, r, _, info = STEP(jax.random.fold_in(KEY, t), s, fire)  # still firing
+        flags.append(bool(info["reallocated"]))
+        assert np.all(np.isfinite(r))
+    assert flags == [True] + [False] * 5
+
+
+def test_no_reallocation_without_a_destruction():
+    s = make_state(assignment=jnp.array([0, 0, 0, 1, 0, 0]))
+    _, s2, _, _, info = STEP(KEY, s, TURN0)
+    assert not bool(info["reallocated"]) and s2.assignment.tolist() == [0, 0, 0, 1, 0, 0]
+
+
+def test_mission_rally_ignores_actions_then_resumes():
+    env = envs_jax.make("engagement", **SMALL, mission=True, rally_steps=3)
+    step = jax.jit(env.step)
+    s, fire = _kill_target_0(env)
+    _, s, _, _, info = step(KEY, s, fire)
+    assert bool(info["reallocated"]) and not bool(info["rally"]) and int(s.rally_left) == 3
+    other = action([0] * 6, [20.0] * 6)
+    rally = []
+    for t in range(5):
+        k = jax.random.fold_in(KEY, t)
+        out_a, out_b = step(k, s, fire), step(k, s, other)
+        rally.append(bool(out_a[4]["rally"]))
+        same = np.allclose(out_a[1].agent_pos, out_b[1].agent_pos)
+        assert same == rally[-1]  # during the rally the given action does not matter
+        if rally[-1]:
+            assert np.all(np.asarray(out_a[4]["fire_outcome"]) == NO_FIRE)
+        s = out_a[1]
+    assert rally == [True, True, True, False, False]
+
+
+def test_terminated_state_keeps_stepping_finitely():
+    s, fire = _kill_target_0(ENV)
+    s = s.replace(target_hp=jnp.array([1, 0]), target_alive=jnp.array([True, False]))
+    _, s, r, done, info = STEP(KEY, s, fire)
+    assert bool(info["terminated"]) and bool(done) and not bool(info["reallocated"])
+    for t in range(3):
+        obs, s, r, done, info = STEP(jax.random.fold_in(KEY, t), s, ENV.sample_action(KEY))
+        assert bool(info["terminated"]) and np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+
+
+# TABLE 1 REWARDS ---------------------------------------------------------------------------------
+
+
+def test_orientation_and_approach_by_hand():
+    dtheta = jnp.array([0.0, math.pi / 4 - 1e-6, math.pi / 2, math.pi])
+    r = rw.orientation_reward(dtheta, jnp.ones(4, bool))
+    np.testing.assert_allclose(r, [0.2, 0.2, 0.2 * (1 - 1 / 3), 0.0], atol=1e-6)
+    np.testing.assert_allclose(rw.approach_reward(jnp.array([7.0]), jnp.array([True])), [-3.5])
+    # in the env, on the post-step state: agent 0 moves 0.25 m towards a target 10 m ahead of it
+    s = make_state(
+        agents={0: (10.0, 10.0), 1: (10.0, 20.0)},
+        heading=[0.0, 0.0, 0, 0, 0, 0],
+        targets=[(20.25, 10.0), (10.25, 30.0)],
+        assignment=jnp.array([0, 1, 0, 1, 0, 0]),
+    )
+    _, _, _, _, info = STEP(KEY, s, TURN0)
+    assert float(info["r_approach"][0]) == pytest.approx(-5.0, abs=1e-5)
+    assert float(info["r_orientation"][0]) == pytest.approx(0.2)
+    # agent 1 ends at (10.25, 20): target straight up, Δθ = π/2 -> 0.2·(1 − 1/3)
+    assert float(info["r_approach"][1]) == pytest.approx(-5.0, abs=1e-5)
+    assert float(info["r_orientation"][1]) == pytest.approx(0.4 / 3, abs=1e-6)
+
+
+def test_collision_reward_by_hand():
+    # agents 2, 3 0.5 m apart (−2 each); 4, 5 0.1 m apart (floored at 0.2: −5 each)
+    agents = {2: (20.0, 10.0), 3: (20.0, 10.5), 4: (20.0, 30.0), 5: (20.0, 30.1)}
+    s = make_state(agents=agents)
+    _, _, _, _, info = STEP(KEY, s, TURN0)  # same heading and speed: spacing unchanged
+    np.testing.assert_allclose(info["r_collision"], [0, 0, -2, -2, -5, -5], rtol=1e-4)
+    # and at 1.5 m nothing
+    pos = jnp.array([[0.0, 0.0], [1.5, 0.0]])
+    nb, mask = envs_jax.knn_graph(pos, 7, 3.0)
+    np.testing.assert_allclose(rw.collision_reward(pos, nb, mask), [0.0, 0.0])
+
+
+def test_clearance_reward_by_hand():
+    # obstacle radius 2 at (30, 30): zone [2, 3.5]; post-step agent distances 3, 1, 4
+    agents = {0: (32.75, 30.0), 1: (30.75, 30.0), 2: (33.75, 30.0)}
+    s = make_state(agents=agents)
+    s = s.replace(
+        obstacle_pos=jnp.array([[30.0, 30.0], [45, 38]]), obstacle_radius=jnp.array([2.0, 1.0])
+    )
+    _, _, _, _, info = STEP(KEY, s, TURN0)
+    np.testing.assert_allclose(info["r_clearance"][:3], [-5 * 0.5 / 3, -5.0, 0.0], atol=1e-5)
+    # an alive target counts (R_j = 1.5, zone [1.5, 3.25]), a dead one does not
+    pos = jnp.array([[2.5, 0.0]])
+    centers, radii = jnp.array([[0.0, 0.0]]), jnp.array([1.5])
+    got = rw.clearance_reward(pos, centers, radii, jnp.array([True]))
+    assert float(got[0]) == pytest.approx(-5 * 0.75 / 3.5)
+    assert float(rw.clearance_reward(pos, centers, radii, jnp.array([False]))[0]) == 0.0
+
+
+def test_hit_and_coordinated_rewards_by_hand():
+    # three attackers of target 0 (N_d = 3) at azimuths 0, π/2, π, 2 m out, all firing inwards.
+    agents = {0: (22.0, 20.0), 1: (20.0, 22.0), 2: (18.0, 20.0)}
+    heading = [math.pi, -math.pi / 2, 0.0, 0, 0, 0]
+    s = make_state(
+        agents=agents,
+        heading=heading,
+        targets=[(20.0, 20.0), (30.0, 40.0)],
+        assignment=jnp.array([0, 0, 0, 1, 1, 1]),
+    )
+    _, s2, _, _, info = STEP(KEY, s, action([2, 2, 2, 1, 1, 1], [0.0] * 6))
+    assert info["fire_outcome"][:3].tolist() == [HIT] * 3 and s2.target_hp[0] == 0
+    # r_hit = 2·Σ_j (1 − cos(θ_i − θ_j)) / (N_d − 1): agent 0: (1 + 2)·2/2 = 3; agent 1: 2
+    np.testing.assert_allclose(info["r_hit"], [3.0, 2.0, 3.0, 0, 0, 0], atol=1e-5)
+    # neighbours within R_com = 3: 0–1 and 1–2 (2.83 m), not 0–2 (4 m); 2/N_d per hitting one
+    np.testing.assert_allclose(info["r_coordinated"], [2 / 3, 4 / 3, 2 / 3, 0, 0, 0], atol=1e-6)
+
+
+def test_hit_reward_is_zero_for_a_lone_attacker_and_pays_only_hits():
+    pos = jnp.array([[3.0, 0.0], [0.0, 3.0]])
+    targets = jnp.array([[0.0, 0.0], [10.0, 10.0]])
+    outcome = jnp.array([HIT, MISS])
+    r = rw.hit_reward(
+        outcome, jnp.array([0, -1]), pos, targets, jnp.array([0, 1]), jnp.array([5, 5])
+    )
+    np.testing.assert_array_equal(r, [0.0, 0.0])
+    # with own_hit=False everyone is paid for neighbours' positive hits
+    nb = jnp.array([[1], [0]])
+    mask = jnp.array([[True], [True]])
+    rh = jnp.array([0.0, 1.0])
+    out = rw.coordinated_reward(outcome, rh, jnp.array([0, -1]), jnp.array([0, 1]),
+                                jnp.array([4, 5]), nb, mask, own_hit=False)  # fmt: skip
+    np.testing.assert_allclose(out, [0.5, 0.0])
+
+
+# OBSERVATION -------------------------------------------------------------------------------------
+
+
+def test_observation_rows_by_hand():
+    s = make_state(
+        agents={0: (10.0, 10.0), 1: (11.0, 10.0), 2: (10.0, 12.0)},
+        heading=[0.5, -1.0, 3.0, 0, 0, 0],
+        speed=[6.0, 8.0, 5.0, 5, 5, 5],
+        targets=[(20.0, 10.0), (10.0, 30.0)],
+        target_vel=jnp.array([[0.0, 2.0], [0.0, 0.0]]),
+        assignment=jnp.array([0, 0, 0, 1, 1, 1]),
+    )
+    s = s.replace(
+        obstacle_pos=jnp.array([[10.0, 5.0], [4.0, 10.0]]), obstacle_radius=jnp.array([1.0, 3.0])
+    )
+    nb, mask = ENV.graph(s)
+    obs_fn = jax.jit(lambda s, nb, mask: observe(ENV.config, s, nb, mask))
+    obs = np.asarray(obs_fn(s, nb, mask))
+    rows = obs[0].reshape(13, 5)
+    L = 50.0
+    np.testing.assert_allclose(rows[0], [10 / L, 0, 2 / 10, 0.5, 1.5 / 5], atol=1e-6)  # target 0
+    # obstacles by surface distance: (4, 10) r 3 → 3 m; (10, 5) r 1 → 4 m
+    np.testing.assert_allclose(rows[1], [-6 / L, 0, 0, 0, 3 / 5], atol=1e-6)
+    np.testing.assert_allclose(rows[2], [0, -5 / L, 0, 0, 1 / 5], atol=1e-6)
+    np.testing.assert_allclose(rows[3], [0, 20 / L, 0, 0, 0.3], atol=1e-6)  # the other target
+    np.testing.assert_array_equal(rows[4], 0)  # only one other target
+    np.testing.assert_allclose(rows[5], [10 / L, 10 / L, 0.6, 0.5 / math.pi, 0.02], atol=1e-6)
+    np.testing.assert_allclose(rows[6], [1 / L, 0, 0.8, -1 / math.pi, 0.02], atol=1e-6)
+    np.testing.assert_allclose(rows[7], [0, 2 / L, 0.5, 3 / math.pi, 0.02], atol=1e-6)
+    np.testing.assert_array_equal(rows[8:], 0)  # nobody else within R_com
+    # a destroyed assigned target leaves its row empty and is not among the "other" targets
+    s_dead = s.replace(target_alive=jnp.array([False, True]))
+    o2 = np.asarray(obs_fn(s_dead, nb, mask))[0].reshape(13, 5)
+    np.testing.assert_array_equal(o2[0], 0)
+    np.testing.assert_allclose(o2[3], rows[3], atol=1e-6)
+
+
+# SPAWN -------------------------------------------------------------------------------------------
+
+
+def test_spawn_constraints_and_initial_allocation():
+    env = envs_jax.make("engagement")
+    c = env.config
+    _, s = jax.jit(jax.vmap(env.reset))(jax.random.split(KEY, 32))
+    pos, tp = np.asarray(s.agent_pos), np.asarray(s.target_pos)
+    lo, hi = pos.min(1), pos.max(1)  # the agents' bounding box lies inside the spawn box
+    assert np.all(hi - lo <= c.spawn_box) and np.all(lo >= 0) and np.all(hi <= c.map_size)
+    gap = np.maximum(np.maximum(lo[:, None] - tp, tp - hi[:, None]), 0)
+    assert np.all(np.linalg.norm(gap, axis=-1) >= c.target_spawn_dist - 1e-4)
+    op, orad = np.asarray(s.obstacle_pos), np.asarray(s.obstacle_radius)
+    assert np.all((orad >= 1) & (orad <= 3))
+    assert np.all(op - orad[..., None] >= 0) and np.all(op + orad[..., None] <= c.map_size)
+    d_to = np.linalg.norm(op[:, :, None] - tp[:, None], axis=-1)
+    assert np.all(d_to > orad[..., None] + c.target_radius)
+    d_ag = np.linalg.norm(op[:, :, None] - pos[:, None], axis=-1)
+    assert np.all(d_ag > orad[..., None])  # no agent starts inside an obstacle
+    np.testing.assert_array_equal(s.agent_speed, 5.0)
+    assert np.std(np.asarray(s.agent_heading)) > 1.5  # uniform on [−π, π): std ≈ 1.81
+    assert np.bincount(np.asarray(s.agent_type[0])).tolist() == [20, 20, 20]
+    # CPPC-GS at reset: every agent holds an authorised target and every demand is met
+    auth = np.asarray(authorization(s.agent_type[0], 3))
+    a = np.asarray(s.assignment)
+    assert np.all(auth[np.arange(60)[None, :], a])
+    loads = np.stack([np.bincount(row, minlength=3) for row in a])
+    assert np.all(loads >= np.array(c.demand))
+
+
+# ROBUSTNESS ------------------------------------------------------------------------------------
+
+
+def _extreme_action(key, n, num_kinds):
+    k1, k2, k3 = jax.random.split(key, 3)
+    kind = jax.random.randint(k1, (n,), -1, 5)  # also outside [0, 3): clipped
+    special = jnp.array([jnp.nan, jnp.inf, -jnp.inf, 1e30, -1e30, 20.0, -20.0, 0.0])
+    uniform = jax.random.uniform(k2, (n, num_kinds), minval=-100, maxval=100)
+    pick = jax.random.randint(k3, (n, num_kinds), 0, 16)
+    param = jnp.where(pick < 8, special[jnp.minimum(pick, 7)], uniform)
+    return HybridAction(kind, param)
+
+
+def test_1e5_random_hybrid_actions_stay_finite_in_the_map_and_auto_reset():
+    # 128 envs × 132 steps × 6 agents ≈ 1.01e5 actions, a third of them NaN/±inf/huge, with
+    # auto-reset every 40 steps and targets random-walking (default σ).
+    cfg = {**SMALL, "target_accel_std": 3.0, "max_steps": 40, "target_hp": (60, 40)}
+    env = AutoReset(envs_jax.make("engagement", **cfg))
+    c = env.config
+    batch, steps = 128, 132
+
+    def run(key):
+        _, s = env.reset(key)
+
+        def body(s, k):
+            obs, s2, r, done, info = env.step(k, s, _extreme_action(k, 6, 3))
+            ok = jnp.all(jnp.isfinite(obs)) & jnp.all(jnp.isfinite(r))
+            ok &= jnp.all(jnp.isfinite(s2.agent_pos)) & jnp.all(jnp.isfinite(s2.target_pos))
+            inside = jnp.all((s2.agent_pos >= 0) & (s2.agent_pos <= c.map_size))
+            inside &= jnp.all((s2.target_pos >= 0) & (s2.target_pos <= c.map_size))
+            ok &= jnp.all(jnp.isfinite(info["final_obs"]))
+            speed = (s2.agent_speed.min(), s2.agent_speed.max())
+            t_speed = jnp.sqrt(jnp.sum(s2.target_vel**2, -1)).max()
+            # AutoReset: an episode ends at the time limit (or earlier, if all are destroyed)
+            # and the returned state is a fresh one
+            ends = (done == ((s.t + 1 == c.max_steps) | info["terminated"])) & (
+                jnp.where(done, s2.t == 0, s2.t == s.t + 1)
+            )
+            stats = (ok & ends, inside, *speed, t_speed, s2.target_hp.min(), info["fire_outcome"])
+            return s2, (*stats, done)
+
+        return jax.lax.scan(body, s, jax.random.split(key, steps))[1]
+
+    ok, inside, vmin, vmax, tmax, hpmin, outcome, done = jax.jit(jax.vmap(run))(
+        jax.random.split(KEY, batch)
+    )
+    assert batch * steps * 6 >= 1e5
+    assert bool(ok.all()) and bool(inside.all())
+    assert float(vmin.min()) >= 5.0 and float(vmax.max()) <= 10.0
+    assert float(tmax.max()) <= 3.0 + 1e-4 and int(hpmin.min()) >= 0
+    assert int(done.sum()) >= batch * 3  # every env auto-reset at least at steps 40, 80, 120
+    counts = np.bincount(np.asarray(outcome).ravel(), minlength=4)
+    assert counts[HIT] > 0 and counts[MISS] > 0  # the fire paths were exercised
+
+
+@pytest.mark.slow
+def test_jit_vmap_matches_single_calls():
+    keys = jax.random.split(KEY, 3)
+    obs, s = jax.jit(jax.vmap(ENV.reset))(keys)
+    acts = jax.vmap(ENV.sample_action)(keys)
+    out = jax.jit(jax.vmap(ENV.step))(keys, s, acts)
+    for b in range(3):
+        o, sb = RESET(keys[b])
+        np.testing.assert_allclose(obs[b], o, atol=1e-5)
+        ob, _, rb, _, ib = STEP(keys[b], sb, HybridAction(acts.kind[b], acts.param[b]))
+        np.testing.assert_allclose(out[0][b], ob, atol=1e-5)
+        np.testing.assert_allclose(out[2][b], rb, atol=1e-4)
+        np.testing.assert_array_equal(out[4]["neighbors"][b], ib["neighbors"])
