@@ -174,23 +174,28 @@ def resolve(
     train_overrides: dict[str, Any] | None = None,
     env_overrides: dict[str, Any] | None = None,
 ) -> TrainConfig:
-    """The config for (env, algo, preset) with user overrides on top; validated, with the env
+    """The config for (env, algo, preset): the preset of experiments/<env>.py, then its
+    per-algorithm settings (`algo_overrides`), then the user's overrides; validated, with the env
     overrides checked by building the env once."""
     import envs_jax
 
+    if env not in envs_jax.names():
+        raise ConfigError(f"unknown env {env!r}; valid: {', '.join(envs_jax.names())}")
+    if algo not in ALGOS:
+        raise ConfigError(f"unknown algo {algo!r}; valid: {', '.join(ALGOS)}")
+    train_overrides = dict(train_overrides or {})
+    for key in ("env", "algo", "preset", "env_overrides"):
+        if key in train_overrides:
+            raise ConfigError(f"set {key} with its own option, not --set")
     base = load_preset(env, preset)
     merged_env = dict(base.pop("env_overrides", {}))
-    per_algo = base.pop("algo_overrides", {}).get(algo, {})
-    base.update(per_algo)
-    base.update(train_overrides or {})
-    merged_env.update(base.pop("env_overrides", {}))
+    base.update(base.pop("algo_overrides", {}).get(algo, {}))
+    base.update(train_overrides)
     merged_env.update(env_overrides or {})
-    for key in ("env", "algo", "preset"):
-        if key in (train_overrides or {}):
-            raise ConfigError(f"set {key} with --{key}, not --set")
     envs_jax.make(env, **merged_env)  # validates the env overrides
-    fields = dict(env=env, algo=algo, preset=preset)
-    config = apply_overrides(TrainConfig(), {**base, **fields}, "train")
+    config = apply_overrides(
+        TrainConfig(), {**base, "env": env, "algo": algo, "preset": preset}, "train"
+    )
     return dataclasses.replace(config, env_overrides=_tuplify(sorted(merged_env.items())))
 
 

@@ -174,8 +174,12 @@ def run_training(
     resume: bool = False,
     progress: bool = True,
     log=print,
+    max_chunks: int | None = None,
 ) -> dict:
-    """Train `config` for every seed (vmapped) into `run_dir`; returns the summary."""
+    """Train `config` for every seed (vmapped) into `run_dir`; returns the summary.
+
+    `max_chunks` stops after that many compiled chunks as Ctrl-C would (checkpoint, status
+    "interrupted"), e.g. for time-sliced jobs; `--resume` continues such a run."""
     run_dir = Path(run_dir)
     trainer = Trainer(config)
     seeds = list(seeds)
@@ -203,7 +207,7 @@ def run_training(
         metrics_path.open("a") as metrics_file,
         (run_dir / "timing.jsonl").open("a") as timing_file,
     ):
-        first_chunk = True
+        first_chunk, chunks = True, 0
         while episode < config.episodes:
             n = min(config.chunk_episodes, config.episodes - episode)
             tic = time.perf_counter()
@@ -236,6 +240,9 @@ def run_training(
             timing_file.flush()
             first_chunk = False
             previous, episode = episode, episode + n
+            chunks += 1
+            if max_chunks is not None and chunks >= max_chunks and episode < config.episodes:
+                interrupt.requested = True
             bar.update(n)
             bar.set_postfix_str(_postfix(metrics, n / seconds), refresh=False)
             crossed = episode // config.ckpt_every > previous // config.ckpt_every

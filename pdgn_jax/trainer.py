@@ -54,6 +54,16 @@ class Trainer:
         self.env = env if env is not None else make_env(config)
         self.agent = make_agent(config, self.env)
 
+    # Trainers with equal configs share compiled chunks (jit keys on the static `self`).
+    def _key(self):
+        return (self.config, type(self.env), self.env.config)
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def __eq__(self, other):
+        return isinstance(other, Trainer) and self._key() == other._key()
+
     # SHAPES
     def example_transition(self) -> Transition:
         env, n = self.env, self.env.num_agents

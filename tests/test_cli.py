@@ -1,0 +1,192 @@
+"""`pdgn train` from the command line: bad input gives one line and a non-zero exit, never a
+traceback, and never loses what is already written."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pdgn_jax.cli import main
+
+SMOKE = ["train", "--preset", "smoke", "--seeds", "2", "--no-progress"]
+
+
+def one_line_error(capsys, argv, needle):
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0
+    assert len(err) == 1 and err[0].startswith("pdgn: error:"), err
+    assert needle in err[0], err[0]
+    return err[0]
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["train", "--algo", "ppo"], "unknown algo 'ppo'; valid: pdgn, pdgn-r"),
+        (["train", "--env", "gridworld"], "unknown env 'gridworld'; valid: engagement"),
+        (["train", "--preset", "huge"], "unknown preset 'huge' for spread; valid: paper"),
+        (["train", "--set", "episodes"], "malformed --set 'episodes'; expected key=value"),
+        (["train", "--set", "episodes=many"], "episodes='many' has type str, expected int"),
+        (["train", "--set", "learning_rate=1"], "unknown train override(s) learning_rate"),
+        (["train", "--set", "env.num_agents=2.5"], "num_agents=2.5 has type float"),
+        (["train", "--set", "env.radius=1"], "unknown spread env override(s) radius"),
+        (["train", "--set", "gamma=1.5"], "need 0 < gamma < 1"),
+        (["train", "--resume", "/nonexistent/run"], "run directory /nonexistent/run does not"),
+        (["train", "--bogus"], "unrecognized arguments: --bogus"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+    ],
+)
+def test_bad_input_is_one_line(capsys, argv, needle):
+    with pytest.raises(SystemExit) if argv[-1] in ("--bogus", "frobnicate") else _noop():
+        one_line_error(capsys, argv, needle)
+
+
+class _noop:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_argparse_errors_are_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--bogus"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unrecognized arguments: --bogus" in err[0]
+
+
+def test_train_resume_and_refuse_to_overwrite(capsys, tmp_path):
+    out = tmp_path / "run"
+    assert main([*SMOKE, "--out", str(out)]) == 0
+    files = {p.name for p in out.iterdir()}
+    assert {"config.json", "metrics.jsonl", "summary.json", "timing.jsonl", "checkpoints"} <= files
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == "pdgn" and config["seeds"] == [0, 1] and config["episodes"] == 6
+    rows = (out / "metrics.jsonl").read_text().splitlines()
+    assert len(rows) == 6 * 2
+    row = json.loads(rows[-1])
+    assert set(row) == {
+        "episode",
+        "seed",
+        "train_reward",
+        "test_reward",
+        "epsilon",
+        "critic_loss",
+        "actor_loss",
+        "trr_loss",
+    }
+    assert "seconds" not in (out / "metrics.jsonl").read_text()  # wall-clock goes elsewhere
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and len(summary["final_test_reward"]) == 2
+    before = (out / "metrics.jsonl").read_text()
+    capsys.readouterr()
+    one_line_error(capsys, [*SMOKE, "--out", str(out)], "already holds a run")
+    assert (out / "metrics.jsonl").read_text() == before
+    # a finished run resumed is a no-op that keeps every row
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 0
+    assert (out / "metrics.jsonl").read_text() == before
+
+
+def test_corrupt_checkpoint_is_reported_and_nothing_is_lost(capsys, tmp_path):
+    out = tmp_path / "run"
+    assert main([*SMOKE, "--out", str(out)]) == 0
+    latest = max((out / "checkpoints").iterdir(), key=lambda p: int(p.name))
+    for f in latest.rglob("*"):
+        if f.is_file() and f.stat().st_size > 0 and "METADATA" not in f.name:
+            f.write_bytes(b"garbage")
+    before = (out / "metrics.jsonl").read_text()
+    capsys.readouterr()
+    one_line_error(capsys, ["train", "--resume", str(out)], "is corrupt or does not match")
+    assert (out / "metrics.jsonl").read_text() == before
+    assert (out / "config.json").exists()
+
+
+def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(capsys, tmp_path):
+    out = tmp_path / "run"
+    # an absurd critic step size blows the critic up within a few updates after warm-up
+    argv = [
+        *SMOKE,
+        "--out",
+        str(out),
+        "--set",
+        "lr_critic=1e30",
+        "max_grad_norm=0",
+        "episodes=12",
+        "lr_schedule=constant",
+        "warmup_episodes=3",
+    ]
+    line = one_line_error(capsys, argv, "non-finite")
+    assert "keeps its last good checkpoint" in line
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and not summary["complete"]
+    saved = sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit())
+    rows = [json.loads(r) for r in (out / "metrics.jsonl").read_text().splitlines()]
+    last_row = max(r["episode"] for r in rows)
+    # the checkpoint after the clean warm-up chunk survives; none of the diverged state
+    assert saved == [3] and "(episode 3)" in line and last_row >= 2
+    assert all(r["critic_loss"] is None or r["critic_loss"] == r["critic_loss"] for r in rows)
+
+
+def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
+    """A real SIGINT to the real entry point, between compiled chunks."""
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-m",
+        "pdgn_jax",
+        "train",
+        "--env",
+        "probe",
+        "--preset",
+        "smoke",
+        "--seeds",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+        "--set",
+        "episodes=3000",
+        "chunk_episodes=3",
+        "ckpt_every=3000",
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    timing = out / "timing.jsonl"
+    deadline = time.time() + 240
+    while time.time() < deadline and (not timing.exists() or timing.stat().st_size == 0):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    saved = [int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()]
+    assert saved == [summary["episodes_done"]] and 0 < summary["episodes_done"] < 3000
+    assert "resume with --resume" in stdout
+
+
+def test_python_m_entry_point_has_no_traceback():
+    proc = subprocess.run(
+        [sys.executable, "-m", "pdgn_jax", "train", "--algo", "nope"],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parent,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "pdgn: error: unknown algo 'nope'; valid: pdgn, pdgn-r, pdqn, dqn, os-scripted"
+    ]

@@ -1,0 +1,133 @@
+"""Relation kernel (Eq. 2–3), actor, critic and the MP-DQN switch."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from pdgn_jax.networks import Actor, Critic, RelationKernel, neighbourhood, policy
+
+N, D, K = 5, 6, 3
+
+
+@pytest.fixture(scope="module")
+def graph():
+    key = jax.random.PRNGKey(0)
+    h = jax.random.normal(key, (N, D))
+    neighbors = jnp.array([[1, 2, 3], [0, 2, 1], [4, 2, 2], [3, 3, 3], [0, 1, 2]], jnp.int32)
+    mask = jnp.array(
+        [[1, 1, 1], [1, 1, 0], [1, 0, 0], [0, 0, 0], [1, 1, 1]], bool
+    )  # agent 3 has no neighbours; empty slots hold arbitrary indices
+    return h, neighbors, mask
+
+
+def kernel_and_params(heads=2):
+    kernel = RelationKernel(hidden=8, out=D, heads=heads)
+    return kernel
+
+
+def test_attention_rows_sum_to_one_and_ignore_masked_slots(graph):
+    h, neighbors, mask = graph
+    kernel = kernel_and_params()
+    params = kernel.init(jax.random.PRNGKey(1), h, neighbors, mask)
+    _, attention = kernel.apply(params, h, neighbors, mask)
+    assert attention.shape == (N, 2, K + 1)
+    np.testing.assert_allclose(attention.sum(-1), 1.0, rtol=1e-6)
+    _, valid = neighbourhood(neighbors, mask)
+    assert np.all(np.asarray(attention)[~np.broadcast_to(valid[:, None, :], attention.shape)] == 0)
+    # an agent without neighbours attends only to itself
+    np.testing.assert_allclose(attention[3, :, 0], 1.0)
+
+
+def test_attention_matches_eq2_by_hand(graph):
+    h, neighbors, mask = graph
+    kernel = RelationKernel(hidden=4, out=D, heads=1)
+    params = kernel.init(jax.random.PRNGKey(2), h, neighbors, mask)
+    p = params["params"]
+    q = h @ p["query"]["kernel"] + p["query"]["bias"]
+    k = h @ p["key"]["kernel"] + p["key"]["bias"]
+    v = h @ p["value"]["kernel"] + p["value"]["bias"]
+    i = 1  # B+(1) = {1, 0, 2}
+    slots = [1, 0, 2]
+    logits = np.array([q[i] @ k[j] / 2.0 for j in slots])  # √d_k = √4
+    alpha = np.exp(logits - logits.max()) / np.exp(logits - logits.max()).sum()
+    mixed = sum(a * v[j] for a, j in zip(alpha, slots))
+    expected = np.maximum(mixed @ p["out"]["kernel"] + p["out"]["bias"], 0)
+    out, attention = kernel.apply(params, h, neighbors, mask)
+    np.testing.assert_allclose(attention[i, 0, :3], alpha, rtol=1e-5)
+    np.testing.assert_allclose(out[i], expected, rtol=1e-5, atol=1e-6)
+
+
+def test_kernel_is_invariant_to_the_order_of_neighbour_slots(graph):
+    h, neighbors, mask = graph
+    kernel = kernel_and_params()
+    params = kernel.init(jax.random.PRNGKey(3), h, neighbors, mask)
+    out, attention = kernel.apply(params, h, neighbors, mask)
+    perm = jnp.array([2, 0, 1])
+    out_p, attention_p = kernel.apply(params, h, neighbors[:, perm], mask[:, perm])
+    np.testing.assert_allclose(out_p, out, rtol=1e-5, atol=1e-6)
+    # the weights move with their slots (self stays slot 0)
+    np.testing.assert_allclose(attention_p[:, :, 1:], attention[:, :, 1:][:, :, perm], atol=1e-6)
+
+
+def test_actor_densenet_concat_and_squashed_parameters(graph):
+    h, neighbors, mask = graph
+    actor = Actor(
+        num_kinds=3,
+        encoder_hidden=(8,),
+        encoder_out=4,
+        n_conv=2,
+        conv_hidden=4,
+        heads=2,
+        policy_hidden=(16,),
+        log_std_min=-5.0,
+        log_std_max=2.0,
+    )
+    params = actor.init(jax.random.PRNGKey(4), h, neighbors, mask)
+    # the policy trunk sees [h0, h1, h2]: 3 × encoder_out inputs
+    assert params["params"]["Dense_0"]["kernel"].shape == (12, 16)
+    mean, log_std, attention = actor.apply(params, h, neighbors, mask)
+    assert mean.shape == (N, 3) and attention.shape == (2, N, 2, K + 1)
+    assert np.all((log_std >= -5) & (log_std <= 2))
+    low, high = jnp.array([-20.0, -5.0, -0.7]), jnp.array([20.0, 5.0, 0.7])
+    dist, squash = policy(mean * 100, log_std, low, high)
+    x = dist.sample(seed=jax.random.PRNGKey(5), sample_shape=(64,))
+    assert np.all((x >= low) & (x <= high))
+    mode = squash.forward(jnp.zeros(3))
+    np.testing.assert_allclose(mode, (low + high) / 2, atol=1e-6)
+
+
+def test_kaiming_initialisation():
+    actor = Actor(
+        num_kinds=3,
+        encoder_hidden=(256,),
+        encoder_out=64,
+        n_conv=0,
+        conv_hidden=8,
+        heads=2,
+        policy_hidden=(256,),
+        log_std_min=-5.0,
+        log_std_max=2.0,
+    )
+    obs = jnp.zeros((2, 400))
+    params = actor.init(
+        jax.random.PRNGKey(0), obs, jnp.zeros((2, 1), jnp.int32), jnp.zeros((2, 1), bool)
+    )
+    w = params["params"]["encoder"]["Dense_0"]["kernel"]
+    # He normal: std = sqrt(2 / fan_in) (flax truncates at 2σ, which shrinks the std by ~0.88)
+    assert 0.8 * np.sqrt(2 / 400) < float(jnp.std(w)) < 1.05 * np.sqrt(2 / 400)
+    assert np.all(params["params"]["encoder"]["Dense_0"]["bias"] == 0)
+
+
+@pytest.mark.parametrize("multipass", [False, True])
+def test_multipass_switch_removes_cross_kind_gradients(multipass):
+    critic = Critic(num_kinds=3, hidden=(16, 16), multipass=multipass)
+    obs, x = jnp.ones((4,)), jnp.array([0.3, -0.2, 0.5])
+    params = critic.init(jax.random.PRNGKey(0), obs, x)
+    jac = jax.jacobian(lambda x: critic.apply(params, obs, x))(x)  # [Q_k, x_j]
+    off_diagonal = np.asarray(jac)[~np.eye(3, dtype=bool)]
+    if multipass:
+        assert np.all(off_diagonal == 0.0)
+        assert np.all(np.diag(np.asarray(jac)) != 0.0)
+    else:
+        assert np.any(off_diagonal != 0.0)  # P-DQN's single pass couples the kinds
