@@ -100,13 +100,14 @@ class Spread(Environment):
     # dynamics
     def reset(self, key: jax.Array):
         c = self.config
-        k_agent, k_land = jax.random.split(key)
         dt = float_dtype()
         r = c.spawn_range
+        # one draw for agents and landmarks: on CPU a threefry call costs more than its numbers
+        spawn = jax.random.uniform(key, (c.num_agents + c.num_landmarks, 2), dt, -r, r)
         state = SpreadState(
-            agent_pos=jax.random.uniform(k_agent, (c.num_agents, 2), dt, -r, r),
+            agent_pos=spawn[: c.num_agents],
             agent_vel=jnp.zeros((c.num_agents, 2), dt),
-            landmark_pos=jax.random.uniform(k_land, (c.num_landmarks, 2), dt, -r, r),
+            landmark_pos=spawn[c.num_agents :],
             t=jnp.zeros((), jnp.int32),
         )
         return self._observe(state, *self.graph(state)), state
@@ -125,15 +126,17 @@ class Spread(Environment):
         contact_force · δ/|δ| · k·log(1 + exp(−(|δ| − 2·size)/k)), δ = p_i − p_j."""
         c = self.config
         n = pos.shape[0]
-        delta = pos[:, None, :] - pos[None, :, :]
-        dist = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
+        # x and y as separate [N, N] planes (a trailing axis of 2 vectorises poorly on CPU)
+        dx = pos[:, None, 0] - pos[None, :, 0]
+        dy = pos[:, None, 1] - pos[None, :, 1]
+        dist = jnp.sqrt(dx * dx + dy * dy)
         k = c.contact_margin
         penetration = jnp.logaddexp(0.0, -(dist - 2 * c.agent_size) / k) * k
         # Coincident agents (|δ| = 0, where MPE divides by zero) and i = j get no force.
         valid = (dist > 0) & ~jnp.eye(n, dtype=bool)
         safe = jnp.where(valid, dist, 1.0)
         scale = jnp.where(valid, c.contact_force * penetration / safe, 0.0)
-        return jnp.sum(scale[..., None] * delta, axis=1)
+        return jnp.stack([jnp.sum(scale * dx, axis=1), jnp.sum(scale * dy, axis=1)], axis=-1)
 
     def step(self, key: jax.Array, state: SpreadState, action: HybridAction):
         del key  # deterministic dynamics
@@ -167,8 +170,7 @@ class Spread(Environment):
         d_agents = jnp.sqrt(pairwise_sq_dist(state.agent_pos))
         collide = (d_agents < 2 * c.agent_size) & ~jnp.eye(n, dtype=bool)
         collisions = jnp.sum(collide, axis=1)
-        delta = state.agent_pos[:, None, :] - state.landmark_pos[None, :, :]
-        d_land = jnp.sqrt(jnp.sum(delta * delta, axis=-1))  # [N, L]
+        d_land = jnp.sqrt(pairwise_sq_dist(state.agent_pos, state.landmark_pos))  # [N, L]
         global_term = -jnp.sum(jnp.min(d_land, axis=0))  # each landmark's nearest agent
         mpe = c.local_ratio * -collisions.astype(d_land.dtype) + (1 - c.local_ratio) * global_term
         local = -jnp.min(d_land, axis=1)  # the paper's term: distance to my nearest landmark

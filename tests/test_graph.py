@@ -6,7 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from envs_jax import graph
 from envs_jax.graph import gather_relative, knn_graph, pairwise_sq_dist
+
+KEY = jax.random.PRNGKey(0)
 
 
 def reference_knn(pos: np.ndarray, k: int, radius: float):
@@ -66,11 +69,14 @@ def test_zero_slots():
     assert neighbors.shape == (4, 0) and mask.shape == (4, 0)
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_matches_loop_reference_with_many_ties(seed):
+# n = 23 selects by argmin passes, n = 40 by top_k (graph.SELECT_BY_ARGMIN_MAX_AGENTS = 24)
+@pytest.mark.parametrize("n", [23, 40])
+@pytest.mark.parametrize("seed", range(3))
+def test_matches_loop_reference_with_many_ties(seed, n):
+    assert (n <= graph.SELECT_BY_ARGMIN_MAX_AGENTS) == (n == 23)
     # integer grid positions make many exactly equal distances, which exercise the tie rule
     rng = np.random.default_rng(seed)
-    n, k, radius = 23, 4, 2.5
+    k, radius = 4, 2.5
     pos = rng.integers(-3, 4, size=(n, 2)).astype(np.float32)
     neighbors, mask = jax.jit(knn_graph, static_argnums=(1, 2))(jnp.asarray(pos), k, radius)
     ref_neighbors, ref_mask = reference_knn(pos, k, radius)
@@ -92,6 +98,20 @@ def test_vmaps_over_a_batch():
         single = knn_graph(pos[b], 2, 0.7)
         np.testing.assert_array_equal(batched[0][b], single[0])
         np.testing.assert_array_equal(batched[1][b], single[1])
+
+
+def test_argmin_and_top_k_selections_agree():
+    d2 = jax.random.randint(KEY, (12, 30), 0, 6).astype(jnp.float32)  # many ties
+    val, idx = graph._smallest_by_argmin(d2, 5)
+    neg, ref_idx = jax.lax.top_k(-d2, 5)
+    np.testing.assert_array_equal(val, -neg)
+    np.testing.assert_array_equal(idx, ref_idx)
+
+
+def test_pairwise_sq_dist_to_another_set():
+    a = jnp.array([[0.0, 0.0], [1.0, 1.0]])
+    b = jnp.array([[3.0, 4.0], [1.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(pairwise_sq_dist(a, b), [[25.0, 1.0, 2.0], [13.0, 1.0, 0.0]])
 
 
 def test_pairwise_sq_dist_keeps_small_distances_exact():
