@@ -83,6 +83,7 @@ class Run:
     train: dict[int, tuple[np.ndarray, np.ndarray]]
     test: dict[int, tuple[np.ndarray, np.ndarray]]
     notes: list[str] = field(default_factory=list)  # load-time problems, become warnings
+    logged: dict[int, int] = field(default_factory=dict)  # seed -> episodes with a row
 
     @property
     def algo(self) -> str:
@@ -143,7 +144,8 @@ def load_run(path: Path) -> Run:
         mine = sorted((e, r) for (s, e), r in rows.items() if s == seed)
         train[seed] = _series([(e, r.get("train_reward")) for e, r in mine])
         test[seed] = _series([(e, r.get("test_reward")) for e, r in mine])
-    return Run(path, config, summary, train, test, notes)
+    logged = {seed: sum(1 for s, _ in rows if s == seed) for seed in config["seeds"]}
+    return Run(path, config, summary, train, test, notes, logged)
 
 
 def _series(pairs) -> tuple[np.ndarray, np.ndarray]:
@@ -161,7 +163,8 @@ def incomplete_reasons(run: Run) -> list[str]:
         reasons.append(f"status {summary.get('status')!r}")
     elif summary.get("complete") is False:
         reasons.append("summary says complete: false")
-    logged = {s: len(np.unique(run.train[s][0])) for s in run.seeds}
+    # rows, not train rewards: a fixed controller (os-scripted) logs no training reward
+    logged = {s: run.logged.get(s, 0) for s in run.seeds}
     if total and min(logged.values(), default=0) < total:
         reasons.append(f"metrics.jsonl holds {min(logged.values())} of {total} episodes")
     return reasons

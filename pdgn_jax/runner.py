@@ -80,7 +80,8 @@ def _rows(
 
 def _first_failure(metrics: dict, first_episode: int, seeds, losses, warmup: int):
     """(episode, seed, key) of the first non-finite loss or reward, or None."""
-    for key in ("train_reward", *losses):
+    # a fixed controller (no losses) has no training episodes: nothing to watch
+    for key in ("train_reward", *losses) if losses else ():
         values = np.asarray(metrics[key])
         rows = np.arange(values.shape[0]) + first_episode
         live = rows >= warmup if key.endswith("_loss") else np.ones_like(rows, bool)
@@ -263,9 +264,10 @@ def run_training(
 
 
 def _postfix(metrics: dict, episodes_per_s: float) -> str:
-    train = float(np.mean(metrics["train_reward"][-1]))
+    last_train = np.asarray(metrics["train_reward"])[-1]
+    train = f"{float(np.mean(last_train)):.2f}" if np.all(np.isfinite(last_train)) else "-"
     tests = np.asarray(metrics["test_reward"])
     finite = [row for row in tests if np.all(np.isfinite(row))]
     test = f"{float(np.mean(finite[-1])):.2f}" if finite else "-"
     eps = float(np.asarray(metrics["epsilon"])[-1, 0])
-    return f"{episodes_per_s:.2f} ep/s, train {train:.2f}, test {test}, ε {eps:.3f}"
+    return f"{episodes_per_s:.2f} ep/s, train {train}, test {test}, ε {eps:.3f}"

@@ -79,13 +79,18 @@ class Trainer:
             terminal=jnp.zeros((), bool),
         )
 
+    @property
+    def buffer_capacity(self) -> int:
+        """Transitions stored per seed; a fixed controller stores nothing (one dummy slot)."""
+        return self.config.buffer_size if self.config.learns else 1
+
     def buffer_bytes_per_seed(self) -> int:
-        return buffer_bytes(self.example_transition(), self.config.buffer_size)
+        return buffer_bytes(self.example_transition(), self.buffer_capacity)
 
     def init_seed(self, key: jax.Array) -> SeedState:
         """Independent streams per seed: init and the run's stream are split from the seed key."""
         k_init, k_run = jax.random.split(key)
-        buffer = init_buffer(self.example_transition(), self.config.buffer_size)
+        buffer = init_buffer(self.example_transition(), self.buffer_capacity)
         return SeedState(agent=self.agent.init(k_init), buffer=buffer, key=k_run)
 
     def init(self, seeds: Sequence[int]) -> RunnerState:
@@ -158,14 +163,18 @@ class Trainer:
         c = self.config
         key, k_collect, k_learn, k_eval = jax.random.split(seed.key, 4)
         eps = epsilon_schedule(c, episode)
-        traj, valid, train_reward = self.rollout(seed.agent, k_collect, eps, False)
-        buffer = add(seed.buffer, traj, valid)
-        nan_losses = {k: jnp.full((), jnp.nan, jnp.float32) for k in METRIC_KEYS[3:]}
-        agent, losses = jax.lax.cond(
-            (episode >= c.warmup_episodes) & c.learns,
-            lambda: self.learn(seed.agent, buffer, k_learn),
-            lambda: (seed.agent, nan_losses),
-        )
+        nan = jnp.full((), jnp.nan, jnp.float32)
+        nan_losses = {k: nan for k in METRIC_KEYS[3:]}
+        if c.learns:  # COLLECT, then UPDATE past warm-up
+            traj, valid, train_reward = self.rollout(seed.agent, k_collect, eps, False)
+            buffer = add(seed.buffer, traj, valid)
+            agent, losses = jax.lax.cond(
+                episode >= c.warmup_episodes,
+                lambda: self.learn(seed.agent, buffer, k_learn),
+                lambda: (seed.agent, nan_losses),
+            )
+        else:  # a fixed controller has nothing to learn: only its evaluations are run
+            buffer, agent, losses, train_reward = seed.buffer, seed.agent, nan_losses, nan
         is_eval = ((episode + 1) % c.eval_every == 0) | (episode == c.episodes - 1)
         test_reward = jax.lax.cond(
             is_eval,

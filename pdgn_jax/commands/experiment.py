@@ -1,0 +1,89 @@
+"""`pdgn experiment`: every algorithm of an env's paper table, then the report.
+
+Each algorithm trains (seeds vmapped) into DIR/<algo>/; rerunning the same command skips the
+finished runs and resumes the unfinished ones, so an experiment survives interruptions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from pdgn_jax.errors import UserError
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--env", default="spread", help="environment (default spread)")
+    parser.add_argument("--preset", default="paper", help="paper | quick | smoke (default paper)")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds per algorithm (default 5)")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument(
+        "--algos", nargs="+", metavar="ALGO", help="a subset of the table's algorithms"
+    )
+    parser.add_argument(
+        "--set",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field or an env setting (env.key=value) for every algorithm",
+    )
+    parser.add_argument(
+        "--out", type=Path, help="experiment directory (default runs/<env>-<preset>)"
+    )
+    parser.add_argument("--no-report", action="store_true", help="train only")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def table_algorithms(env: str) -> tuple[str, ...]:
+    import importlib
+
+    try:
+        return tuple(importlib.import_module(f"experiments.{env}").ALGORITHMS)
+    except (ModuleNotFoundError, AttributeError):
+        raise UserError(f"env {env!r} has no experiments/{env}.py with ALGORITHMS") from None
+
+
+def run(args) -> int:
+    from pdgn_jax.commands import report
+    from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
+
+    algos = args.algos or table_algorithms(args.env)
+    train_sets, env_sets = parse_sets(args.set)
+    configs = {a: resolve(args.env, a, args.preset, train_sets, env_sets) for a in algos}
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    out = args.out or Path("runs") / f"{args.env}-{args.preset}"
+    for algo, config in configs.items():
+        run_dir = out / algo
+        resume = (run_dir / "config.json").exists()
+        if resume:
+            stored, stored_seeds = load_run_config(run_dir)
+            if stored != config or stored_seeds != seeds:
+                raise UserError(
+                    f"{run_dir} holds a run with another config or seeds; "
+                    "use another --out, or delete it to start over"
+                )
+            summary = _summary(run_dir)
+            if summary.get("complete"):
+                print(f"pdgn: {algo}: already finished in {run_dir}, skipped")
+                continue
+        else:
+            prepare_run_dir(run_dir, config, seeds)
+        summary = run_training(config, seeds, run_dir, resume=resume, progress=not args.no_progress)
+        if summary["status"] == "interrupted":
+            print("pdgn: experiment interrupted; rerun the same command to continue")
+            return 130
+    if args.no_report:
+        return 0
+    return report.run(
+        argparse.Namespace(dir=str(out), final_window=1, out=None, allow_mixed=False, smooth=50)
+    )
+
+
+def _summary(run_dir: Path) -> dict:
+    try:
+        return json.loads((run_dir / "summary.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
