@@ -25,6 +25,22 @@ KIND_NAMES = ("no_action", "move_left", "move_right", "move_down", "move_up")
 _DIRECTIONS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], np.float64)
 
 
+# Up to this many agents the contact forces are computed on the N(N−1)/2 unordered pairs and
+# summed per agent by an incidence matmul; beyond it on dense N×N planes. On CPU the pair list
+# is 3.6× faster at N = 5 (the dense planes' rows of 5 vectorise poorly) and the dense planes
+# win from N ≈ 16 on (measured); the incidence matrix also grows as N³.
+PAIR_LIST_MAX_AGENTS = 12
+
+
+def _incidence(n: int) -> np.ndarray:
+    """f[N, P] with +1 at (i, p) and −1 at (j, p) for the p-th pair (i < j) of np.triu_indices."""
+    i, j = np.triu_indices(n, 1)
+    out = np.zeros((n, i.size))
+    out[i, np.arange(i.size)] = 1.0
+    out[j, np.arange(i.size)] = -1.0
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class SpreadConfig:
     """Paper Table 4 defaults; MPE constants from mpe2 1.1.1 (`_mpe_utils/core.py`)."""
@@ -124,19 +140,34 @@ class Spread(Environment):
     def contact_forces(self, pos: jax.Array) -> jax.Array:
         """Sum over all other agents j of MPE's softplus contact force on agent i, f[N, 2]:
         contact_force · δ/|δ| · k·log(1 + exp(−(|δ| − 2·size)/k)), δ = p_i − p_j."""
-        c = self.config
         n = pos.shape[0]
-        # x and y as separate [N, N] planes (a trailing axis of 2 vectorises poorly on CPU)
-        dx = pos[:, None, 0] - pos[None, :, 0]
-        dy = pos[:, None, 1] - pos[None, :, 1]
+        x, y = pos[:, 0], pos[:, 1]  # separate planes: a trailing axis of 2 vectorises poorly
+        if n <= PAIR_LIST_MAX_AGENTS:
+            # each unordered pair once, as MPE's loop over b > a does: +f on i, −f on j
+            i, j = np.triu_indices(n, 1)
+            dx, dy = x[i] - x[j], y[i] - y[j]  # f[P]
+            scale = self._contact_scale(dx, dy, True)
+            incidence = jnp.asarray(_incidence(n), pos.dtype)  # f[N, P]
+
+            def per_agent(f):  # HIGHEST: no reduced-precision matmul passes on accelerators
+                return jnp.matmul(incidence, f, precision=jax.lax.Precision.HIGHEST)
+
+            return jnp.stack([per_agent(scale * dx), per_agent(scale * dy)], axis=-1)
+        dx = x[:, None] - x[None, :]  # f[N, N]
+        dy = y[:, None] - y[None, :]
+        scale = self._contact_scale(dx, dy, ~jnp.eye(n, dtype=bool))
+        return jnp.stack([jnp.sum(scale * dx, axis=1), jnp.sum(scale * dy, axis=1)], axis=-1)
+
+    def _contact_scale(self, dx: jax.Array, dy: jax.Array, valid) -> jax.Array:
+        """contact_force · penetration / |δ| for offsets δ = (dx, dy), 0 where not `valid`."""
+        c = self.config
         dist = jnp.sqrt(dx * dx + dy * dy)
         k = c.contact_margin
         penetration = jnp.logaddexp(0.0, -(dist - 2 * c.agent_size) / k) * k
         # Coincident agents (|δ| = 0, where MPE divides by zero) and i = j get no force.
-        valid = (dist > 0) & ~jnp.eye(n, dtype=bool)
+        valid = valid & (dist > 0)
         safe = jnp.where(valid, dist, 1.0)
-        scale = jnp.where(valid, c.contact_force * penetration / safe, 0.0)
-        return jnp.stack([jnp.sum(scale * dx, axis=1), jnp.sum(scale * dy, axis=1)], axis=-1)
+        return jnp.where(valid, c.contact_force * penetration / safe, 0.0)
 
     def step(self, key: jax.Array, state: SpreadState, action: HybridAction):
         del key  # deterministic dynamics

@@ -11,7 +11,7 @@ from mpe2 import simple_spread_v3
 from pettingzoo.utils.env_logger import EnvLogger
 
 import envs_jax
-from envs_jax import HybridAction
+from envs_jax import HybridAction, spread
 from envs_jax.spread import SpreadState
 
 KEY = jax.random.PRNGKey(0)
@@ -140,10 +140,12 @@ def quiet_mpe2():
     EnvLogger.unsuppress_output()
 
 
+# n = 14 exercises the dense contact path (spread.PAIR_LIST_MAX_AGENTS = 12), 3 and 5 the pairs
 @pytest.mark.parametrize("seed", [0, 1])
-@pytest.mark.parametrize("n", [3, 5])
+@pytest.mark.parametrize("n", [3, 5, 14])
 @pytest.mark.parametrize("scenario", ["spawn", "cluster", "crowd"])
 def test_matches_mpe2_in_float64(n, scenario, seed, x64, quiet_mpe2):
+    assert (n > spread.PAIR_LIST_MAX_AGENTS) == (n == 14)
     errors, collisions = rollout_errors(n, scenario, seed, dtype=jnp.float64)
     for name in ("pos", "vel", "reward"):
         assert errors[name] <= TOL_X64, (name, errors)
@@ -199,6 +201,18 @@ def test_contact_force_by_hand(x64):
     force = 100 * 1e-3 * math.log1p(math.exp(0.01 / 1e-3))
     np.testing.assert_allclose(new.agent_vel, [[-force * 0.1, 0.0], [force * 0.1, 0.0]], rtol=1e-12)
     np.testing.assert_array_equal(new.agent_pos, state.agent_pos)  # moved with the old velocity
+
+
+@pytest.mark.parametrize("n", [3, 7, 12])
+def test_pair_list_and_dense_contact_forces_agree(n, x64, monkeypatch):
+    env = envs_jax.make("spread", num_agents=n, num_landmarks=1)
+    pos = jax.random.uniform(KEY, (n, 2), jnp.float64, -0.04, 0.04)  # all overlapping
+    pos = pos.at[-1].set(pos[0])  # and two coincident agents
+    pairs = jax.jit(env.contact_forces)(pos)
+    monkeypatch.setattr(spread, "PAIR_LIST_MAX_AGENTS", 0)
+    dense = jax.jit(env.contact_forces)(pos)  # a new jit: traced again, on the dense path
+    assert float(jnp.max(jnp.abs(dense))) > 1.0  # real contacts
+    np.testing.assert_allclose(pairs, dense, rtol=0, atol=1e-13)
 
 
 def test_observation_layout_and_zero_padding():
