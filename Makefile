@@ -12,20 +12,48 @@ PRESET ?= paper
 SET    ?=
 OUT    ?=
 
-.PHONY: install test test-slow lint train bench-env bench-train install-peers install-torch clean
+RUN    ?=
 
-$(PY):
-	$(PYTHON) -m venv $(VENV)
-	$(PIP) install --upgrade pip
+.PHONY: install test test-slow lint train experiment report render bench-env bench-train \
+	install-peers install-torch constraints clean
 
-install: $(PY)
+# The venv is (re)built when it is missing or the project's requirements change.
+STAMP := $(VENV)/.installed
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
 	$(PIP) install -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
 
 test: install
 	$(PY) -m pytest -q
 
+# Long end-to-end checks (learning on spread quick, …), excluded from `make test`.
 test-slow: install
 	$(PY) -m pytest -q -m slow
+
+# P-DGN on ENV with the paper's table config, SEEDS seeds vmapped in one program.
+train: install
+	$(PDGN) train --env $(ENV) --algo $(ALGO) --seeds $(SEEDS) --preset $(PRESET) \
+		$(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
+
+# Every algorithm of ENV's paper table into runs/ENV-PRESET (or OUT), then the report.
+experiment: install
+	$(PDGN) experiment --env $(ENV) --seeds $(SEEDS) --preset $(PRESET) \
+		$(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
+
+report: install
+	$(PDGN) report $(or $(OUT),runs/$(ENV)-$(PRESET))
+
+render: install
+	$(PDGN) render $(RUN)
+
+# Freeze the current .venv into constraints.txt (jax pinned per Python version by hand).
+constraints: install
+	$(PIP) freeze --exclude-editable | grep -vE '^(jax|jaxlib|torch)==' > constraints.new
+	@echo "review constraints.new, then replace constraints.txt (keep the jax/jaxlib lines)"
 
 lint: install
 	$(VENV)/bin/ruff check .
@@ -33,6 +61,14 @@ lint: install
 
 bench-env: install
 	$(PY) benchmarks/bench_env.py
+
+# Trainer throughput, GFLOP/s vs a matmul roofline, PyTorch and seeds ratios (docs/benchmarks).
+bench-train: install
+	$(PY) benchmarks/bench_train.py --out docs/benchmarks/bench_train.md
+
+# PyTorch (CPU wheel) for bench-train's side-by-side; kept out of install and test.
+install-torch: install
+	$(PIP) install torch==2.13.0
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info
