@@ -8,7 +8,8 @@ Every choice where the paper is silent is listed in docs/engagement.md.
 
 One step, in order:
   1. FIRE on the geometry the agents observed (pre-step state): outcomes, damage, destruction.
-  2. HIT rewards on that geometry (azimuths, T_k = assignment, B_i = graph of the observation).
+  2. HIT rewards on that geometry (azimuths, T_k = assignment, B_i = the stored graph of the
+     observation the agents acted on, `state.neighbors`).
   3. MOVE the UAVs (Eq. 9 with the chosen kind, or Olfati-Saber during a mission rally) and the
      alive targets (random walk + buffer-zone repulsion).
   4. REALLOCATE with CPPC-GS if the alive-target count changed (Algorithm 2, lines 2–3).
@@ -144,6 +145,11 @@ class EngagementState:
     assignment: jax.Array  # i32[N] target index, −1 for an agent with no alive authorised target
     rally_left: jax.Array  # i32, mission mode: env-driven rally steps still to come
     t: jax.Array  # i32, steps taken this episode
+    # The graph C of this state's observation (= env.graph(state)), kept so that the next step's
+    # coordinated-hit reward uses the B_i the agents acted on without a second N×N search.
+    # After editing agent_pos by hand, refresh it with `env.with_graph(state)`.
+    neighbors: jax.Array  # i32[N, K]
+    neighbor_mask: jax.Array  # bool[N, K]
 
 
 class Engagement(Environment):
@@ -185,18 +191,27 @@ class Engagement(Environment):
 
     # RESET
     def reset(self, key: jax.Array):
+        c = self.config
         state = EngagementState(
-            **spawn(key, self.config),
-            assignment=jnp.zeros((self.config.num_agents,), jnp.int32),
+            **spawn(key, c),
+            assignment=jnp.zeros((c.num_agents,), jnp.int32),
             rally_left=jnp.zeros((), jnp.int32),
             t=jnp.zeros((), jnp.int32),
+            neighbors=jnp.zeros((c.num_agents, c.num_neighbors), jnp.int32),
+            neighbor_mask=jnp.zeros((c.num_agents, c.num_neighbors), bool),
         )
         assignment, _ = self._allocate(state)
-        state = state.replace(assignment=assignment)
-        return observe(self.config, state, *self.graph(state)), state
+        state = self.with_graph(state.replace(assignment=assignment))
+        return observe(c, state, state.neighbors, state.neighbor_mask), state
 
     def graph(self, state: EngagementState):
+        """The graph C of any state, recomputed from its positions (SPEC §3)."""
         return knn_graph(state.agent_pos, self.config.num_neighbors, self.config.comm_radius)
+
+    def with_graph(self, state: EngagementState) -> EngagementState:
+        """`state` with its stored graph recomputed (for states built or edited by hand)."""
+        neighbors, mask = self.graph(state)
+        return state.replace(neighbors=neighbors, neighbor_mask=mask)
 
     def _allocate(self, state: EngagementState):
         """CPPC-GS on cost = agent–target distance (m); stranded agents get −1."""
@@ -242,7 +257,7 @@ class Engagement(Environment):
             demand,
             c.hit_scale,
         )
-        pre_nbr, pre_mask = self.graph(state)
+        pre_nbr, pre_mask = state.neighbors, state.neighbor_mask  # the graph acted on
         r_coord = rw.coordinated_reward(
             outcome,
             r_hit,
@@ -296,10 +311,15 @@ class Engagement(Environment):
         rally_left = jnp.where(
             reallocated & c.mission, c.rally_steps, jnp.maximum(state.rally_left - 1, 0)
         )
-        new = new.replace(assignment=assignment, rally_left=rally_left.astype(jnp.int32))
+        neighbors, mask = self.graph(new)
+        new = new.replace(
+            assignment=assignment,
+            rally_left=rally_left.astype(jnp.int32),
+            neighbors=neighbors,
+            neighbor_mask=mask,
+        )
 
         # MOTION REWARDS (post-step state) and the new observation
-        neighbors, mask = self.graph(new)
         terms = self._motion_rewards(new, neighbors, mask)
         terms["r_hit"] = r_hit
         terms["r_fratricide"] = rw.outcome_reward(outcome, FRATRICIDE, c.fratricide_penalty)

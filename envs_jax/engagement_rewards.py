@@ -121,13 +121,15 @@ def coordinated_reward(
     (extracted as "2 N_d target_i j I r_hit^r_j > 0, j ∈ B_i"). target_i is the target agent i
     hit, so with own_hit=True (default) only a shooter that hit earns it, 2/N_d per neighbour
     whose hit earned a positive hit reward; own_hit=False pays every agent for its neighbours'
-    hits, using its assigned target's N_d. B_i = the graph the shots were taken on.
+    hits, using its assigned target's N_d (0 for an agent with none). B_i = the graph the shots
+    were taken on.
 
     outcome, hit_target, assignment: i32[N], r_hit: f[N], demand: i32[M], neighbors: i32[N, K],
     mask: bool[N, K] -> f[N]
     """
     helped = jnp.sum(mask & (r_hit[neighbors] > 0), axis=1).astype(r_hit.dtype)
     hit = outcome == HIT
-    k = jnp.where(hit, hit_target, assignment)
-    r = scale / jnp.maximum(jnp.asarray(demand)[k], 1).astype(r_hit.dtype) * helped
+    k = jnp.where(hit, hit_target, assignment)  # −1: a stranded agent, no N_d, no reward
+    n_d = jnp.maximum(jnp.asarray(demand)[jnp.maximum(k, 0)], 1).astype(r_hit.dtype)
+    r = jnp.where(k >= 0, scale / n_d * helped, 0.0)
     return jnp.where(hit, r, 0.0) if own_hit else r

@@ -53,7 +53,7 @@ def make_state(env=ENV, agents=None, heading=None, speed=None, targets=None, **f
     if targets is None:  # out of the way of everything the tests construct
         targets = [(5.0, 45.0), (15.0, 45.0)][: env.config.num_targets]
     s = s.replace(target_pos=jnp.asarray(targets, jnp.float32))
-    return s.replace(**{k: jnp.asarray(v) for k, v in fields.items()})
+    return env.with_graph(s.replace(**{k: jnp.asarray(v) for k, v in fields.items()}))
 
 
 def action(kind, param, n=6):
@@ -129,6 +129,10 @@ def test_step_outputs_shapes_and_reward_is_the_sum_of_terms():
     nb2, mask2 = ENV.graph(s2)
     np.testing.assert_array_equal(info["neighbors"], nb2)
     np.testing.assert_array_equal(info["neighbor_mask"], mask2)
+    # the state keeps the graph of its observation (B_i of the next step's coordinated reward)
+    np.testing.assert_array_equal(s2.neighbors, nb2)
+    np.testing.assert_array_equal(s2.neighbor_mask, mask2)
+    np.testing.assert_array_equal(s.neighbors, nb)
     total = sum(info[k] for k in REWARD_TERMS)
     np.testing.assert_allclose(r, total, rtol=1e-6, atol=1e-6)
     assert int(s2.t) == 1
@@ -297,7 +301,7 @@ def test_hp_never_negative_and_a_dead_target_is_ignored():
     assert s2.target_hp.tolist() == [3, 0] and s2.target_alive.tolist() == [True, False]
     assert int(info["targets_destroyed"]) == 1
     # the dead target is no longer on the ray: now a miss, HP stays 0
-    s3 = s2.replace(agent_pos=s.agent_pos, agent_heading=s.agent_heading)
+    s3 = ENV.with_graph(s2.replace(agent_pos=s.agent_pos, agent_heading=s.agent_heading))
     _, s4, _, _, info = STEP(KEY, s3, fire3)
     assert info["fire_outcome"][:3].tolist() == [MISS] * 3 and s4.target_hp.tolist() == [3, 0]
 
@@ -446,13 +450,18 @@ def test_hit_reward_is_zero_for_a_lone_attacker_and_pays_only_hits():
         outcome, jnp.array([0, -1]), pos, targets, jnp.array([0, 1]), jnp.array([5, 5])
     )
     np.testing.assert_array_equal(r, [0.0, 0.0])
-    # with own_hit=False everyone is paid for neighbours' positive hits
-    nb = jnp.array([[1], [0]])
-    mask = jnp.array([[True], [True]])
-    rh = jnp.array([0.0, 1.0])
-    out = rw.coordinated_reward(outcome, rh, jnp.array([0, -1]), jnp.array([0, 1]),
-                                jnp.array([4, 5]), nb, mask, own_hit=False)  # fmt: skip
-    np.testing.assert_allclose(out, [0.5, 0.0])
+    # with own_hit=False everyone is paid for neighbours' positive hits (2/N_d of its own
+    # target), except a stranded agent (assignment −1), which has no N_d
+    nb = jnp.array([[1], [0], [0]])
+    mask = jnp.array([[True], [True], [True]])
+    rh = jnp.array([1.0, 1.0, 0.0])
+    out = rw.coordinated_reward(jnp.array([HIT, MISS, MISS]), rh, jnp.array([0, -1, -1]),
+                                jnp.array([0, 1, -1]), jnp.array([4, 5]), nb, mask,
+                                own_hit=False)  # fmt: skip
+    np.testing.assert_allclose(out, [0.5, 0.4, 0.0])
+    own = rw.coordinated_reward(jnp.array([HIT, MISS, MISS]), rh, jnp.array([0, -1, -1]),
+                                jnp.array([0, 1, -1]), jnp.array([4, 5]), nb, mask)  # fmt: skip
+    np.testing.assert_allclose(own, [0.5, 0.0, 0.0])
 
 
 # OBSERVATION -------------------------------------------------------------------------------------

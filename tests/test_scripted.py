@@ -32,7 +32,7 @@ def lone_shooter(target, friend=None, heading=0.0):
     pos = np.array([(10.0, 10.0)] + [(40.0, 5.0 + 6 * i) for i in range(1, 6)])
     if friend is not None:
         pos[1] = friend
-    return s.replace(
+    s = s.replace(
         agent_pos=jnp.asarray(pos, jnp.float32),
         agent_heading=jnp.zeros(6).at[0].set(heading),
         agent_speed=jnp.full(6, 5.0),
@@ -42,6 +42,7 @@ def lone_shooter(target, friend=None, heading=0.0):
         obstacle_radius=jnp.array([1.0, 1.0]),
         assignment=jnp.array([0, 1, 1, 1, 0, 0]),
     )
+    return ENV.with_graph(s)
 
 
 def test_actions_are_valid_and_vmap():
