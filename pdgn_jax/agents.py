@@ -313,9 +313,24 @@ class ScriptedAgent:
         return state, _losses()
 
 
+class RandomAgent:
+    """Uniform random kinds and parameters: the floor every learned policy must clear."""
+
+    def __init__(self, config: TrainConfig, env):
+        self.config, self.env = config, env
+
+    def init(self, key: jax.Array) -> ScriptedState:
+        del key
+        return ScriptedState(steps=jnp.zeros((), jnp.int32))
+
+    def act(self, state, obs, neighbors, mask, env_state, key, epsilon, greedy: bool):
+        action = self.env.sample_action(key)
+        return action, action.kind
+
+    def update(self, state, batch, key):
+        return state, _losses()
+
+
 def make_agent(config: TrainConfig, env):
-    if config.algo == "dqn":
-        return DQNAgent(config, env)
-    if config.algo == "os-scripted":
-        return ScriptedAgent(config, env)
-    return ParamAgent(config, env)
+    agents = {"dqn": DQNAgent, "os-scripted": ScriptedAgent, "random": RandomAgent}
+    return agents.get(config.algo, ParamAgent)(config, env)

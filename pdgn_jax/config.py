@@ -14,7 +14,8 @@ from typing import Any
 
 from envs_jax.core import ConfigError, apply_overrides
 
-ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted")
+ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted", "random")
+FIXED_POLICIES = ("os-scripted", "random")  # evaluated, never trained
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,7 +108,7 @@ class TrainConfig:
 
     @property
     def learns(self) -> bool:
-        return self.algo != "os-scripted"
+        return self.algo not in FIXED_POLICIES
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)

@@ -25,6 +25,7 @@ DISPLAY_NAMES = {
     "pdqn": "P-DQN",
     "dqn": "DQN",
     "os-scripted": "OS-scripted",
+    "random": "Random",
 }
 ALGO_ORDER = list(DISPLAY_NAMES)  # the paper's column order; unknown algorithms follow, sorted
 STAT_ROWS = {

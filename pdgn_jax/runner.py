@@ -25,7 +25,7 @@ from pdgn_jax.trainer import METRIC_KEYS, Trainer
 
 def applicable_losses(config: TrainConfig) -> tuple[str, ...]:
     """The losses an algorithm has; the others are written as null."""
-    if config.algo == "os-scripted":
+    if not config.learns:
         return ()
     if config.algo == "dqn":
         return ("critic_loss",)

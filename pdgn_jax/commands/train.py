@@ -10,7 +10,9 @@ from pdgn_jax.errors import UserError
 
 def add_arguments(parser) -> None:
     parser.add_argument("--env", help="environment (default spread); see `pdgn envs`")
-    parser.add_argument("--algo", help="pdgn | pdgn-r | pdqn | dqn | os-scripted (default pdgn)")
+    parser.add_argument(
+        "--algo", help="pdgn | pdgn-r | pdqn | dqn | os-scripted | random (default pdgn)"
+    )
     parser.add_argument(
         "--preset", help="paper | quick | smoke (default paper): experiments/<env>.py"
     )
