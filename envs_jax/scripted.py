@@ -109,17 +109,18 @@ def evaluate(env: Engagement, key: jax.Array, episodes: int, policy=os_scripted_
 
         def body(carry, k_step):
             state, live = carry
-            action = policy(env, state, k_step)
-            _, state, reward, done, info = env.step(k_step, state, action)
+            k_act, k_env = jax.random.split(k_step)
+            action = policy(env, state, k_act)
+            _, state, reward, done, info = env.step(k_env, state, action)
             w = live.astype(reward.dtype)
             terms = {n: jnp.mean(info[n]) * w for n in info if n.startswith("r_")}
-            return (state, live & ~info["terminated"]), (jnp.mean(reward) * w, terms)
+            return (state, live & ~info["terminated"]), (jnp.mean(reward) * w, live, terms)
 
-        (state, _), (rewards, terms) = jax.lax.scan(
+        (state, _), (rewards, live, terms) = jax.lax.scan(
             body, (state, jnp.ones((), bool)), jax.random.split(k_run, env.max_steps)
         )
         destroyed = jnp.mean(~state.target_alive)
-        length = jnp.sum(rewards != 0)
+        length = jnp.sum(live)  # steps up to and including the terminating one
         return rewards.sum(), destroyed, length, jax.tree.map(jnp.sum, terms)
 
     run = jax.jit(jax.vmap(episode))
