@@ -359,7 +359,7 @@ class Engagement(Environment):
         u = olfati_saber(
             pos, vel, state.obstacle_pos, state.obstacle_radius, goal, jnp.zeros_like(goal)
         )
-        return accel_to_unicycle(u, v, th, self.bounds, tau=c.dt)
+        return accel_to_unicycle(u, v, th, self.bounds, response_time=c.dt)
 
     def _motion_rewards(self, state: EngagementState, neighbors, mask) -> dict:
         c = self.config

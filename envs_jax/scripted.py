@@ -69,7 +69,7 @@ def os_scripted_action(
     goal_vel = jnp.where(has[:, None], state.target_vel[idx] + lead, 0.0)
     vel = v[:, None] * jnp.stack([jnp.cos(th), jnp.sin(th)], axis=-1)
     u = olfati_saber(pos, vel, state.obstacle_pos, state.obstacle_radius, goal, goal_vel, params)
-    a, omega = accel_to_unicycle(u, v, th, env.bounds, tau=c.dt)
+    a, omega = accel_to_unicycle(u, v, th, env.bounds, response_time=c.dt)
 
     # FIRE: aim at the centre; shoot only if the env's ray test says it would hit.
     aim = wrap_angle(jnp.arctan2(-away[:, 1], -away[:, 0]) - th)
