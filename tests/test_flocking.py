@@ -250,6 +250,17 @@ def test_length_scale_is_a_change_of_units():
     np.testing.assert_allclose(u_big, k * np.asarray(u), rtol=1e-4, atol=1e-2)
 
 
+def test_float64_end_to_end_under_x64():
+    with jax.enable_x64(True):
+        pos = jnp.asarray(np.random.default_rng(5).uniform(0, 3, (8, 2)))
+        assert pos.dtype == jnp.float64
+        u = fl.olfati_saber(
+            pos, jnp.zeros_like(pos), NO_OBS_C, NO_OBS_R, jnp.zeros(2), jnp.zeros(2)
+        )
+        a, omega = fl.accel_to_unicycle(u, jnp.full(8, 6.0), jnp.zeros(8))
+        assert u.dtype == a.dtype == omega.dtype == jnp.float64
+
+
 def test_params_are_hashable_static_and_vmappable():
     assert hash(P) == hash(fl.OlfatiSaberParams()) and P == fl.OlfatiSaberParams()
     pos = lattice(6, 0.6, 0)
@@ -264,12 +275,12 @@ def test_params_are_hashable_static_and_vmappable():
 
 
 # SCENARIOS (defaults; numbers in docs/flocking.md)
-def _travel(n, obstacles, params=P, num_steps=600, seed=0):
-    """A connected flock (spacing 0.75 m) flies to a fixed γ point 20 m to the east.
+def _travel(n, obstacles, params=P, num_steps=600, seed=0, distance=20.0):
+    """A connected flock (spacing 0.75 m) flies to a fixed γ point `distance` m to the east.
     obstacles: [(dx, dy, radius, present)] relative to the start centroid."""
     pos = lattice(n, 0.75, seed)
     start = np.asarray(pos).mean(0)
-    goal = start + np.array([20.0, 0.0])
+    goal = start + np.array([distance, 0.0])
     c = np.array([start + o[:2] for o in obstacles], np.float32)
     r = np.array([o[2] for o in obstacles], np.float32)
     mask = np.array([o[3] for o in obstacles])
@@ -319,21 +330,24 @@ def test_sixty_agents_rally_to_a_fixed_point_without_collapse():
     SPEC's ε = 0.1 in units of 0.1 m merges pairs in 11 of 12 seeds; see the slow test)."""
     ps, vs, goal, _ = _travel(60, [(0, 0, 0.0, False)])
     assert np.isfinite(ps).all() and np.linalg.norm(vs, axis=-1).max() < 10.0
-    assert min_pair_distance(ps[20:]).min() > 0.6 * P.d
+    assert min_pair_distance(ps[20:]).min() > 0.5 * P.d  # 0.91 here, 0.53 worst of 12 seeds
     assert np.linalg.norm(ps[-1].mean(0) - goal) < 0.1
     assert np.linalg.norm(vs[-1], axis=-1).max() < 0.05
 
 
 def test_obstacle_across_the_path_needs_c1_beta_above_c1_gamma():
-    """Table A2's c1β = 800 < c1γ = 4000: the flock is pushed into an obstacle that blocks the
-    direct path (SPEC §6). With c1β = 2·c1γ it flows around it and still reaches the goal."""
-    blocking = [(10, 0.0, 1.0, True)]
-    _, _, _, clearance = _travel(20, blocking, num_steps=800)
+    """Table A2's c1β = 800 < c1γ = 4000 (SPEC §6): a lone agent is held at d′ in front of an
+    obstacle across its path, but with a flock of 20 pressing from behind agents are pushed
+    through it. With c1β = 2·c1γ the flock is held off too (and then slides round it or, centred
+    on its axis with a fixed γ point, waits in front: a local minimum)."""
+    blocking = [(6, 0.0, 1.0, True)]
+    _, _, _, alone = _travel(1, blocking, num_steps=300, distance=12.0)
+    assert 0.9 * P.d_obs < alone < P.d_obs
+    _, _, _, clearance = _travel(20, blocking, num_steps=300, distance=12.0)
     assert clearance < 0
     strong = P.replace(c1_beta=8000.0, c2_beta=2 * np.sqrt(8000.0))
-    ps, _, goal, clearance = _travel(20, blocking, strong, num_steps=800)
-    assert clearance > 0.25 * P.d_obs
-    assert np.linalg.norm(ps[-1].mean(0) - goal) < 0.2
+    _, _, _, clearance = _travel(20, blocking, strong, num_steps=300, distance=12.0)
+    assert 0.9 * P.d_obs < clearance < P.d_obs
 
 
 @pytest.mark.parametrize(
@@ -413,3 +427,20 @@ def test_unicycle_flock_rallies_within_bounds():
     late = np.linalg.norm(ps[-100:] - goal, axis=-1)
     assert (late < 5.0).mean() > 0.75
     assert np.linalg.norm(ps[-100:].mean(1) - goal, axis=-1).max() < 3.0
+
+
+@pytest.mark.slow
+def test_defaults_versus_the_spec_settings_on_sixty_agent_rallies():
+    """The evidence for the defaults (docs/flocking.md): N = 60 connected flocks flying 20 m to a
+    fixed γ point, 12 seeds. The SPEC's ε = 0.1 in units of 0.1 m merges pairs (< 0.3 d) in most
+    seeds; the defaults keep every seed above 0.5 d."""
+
+    def worst_spacing(params, seed):
+        ps, _, _, _ = _travel(60, [(0, 0, 0.0, False)], params, num_steps=800, seed=seed)
+        return min_pair_distance(ps[20:]).min() / P.d
+
+    spec = P.replace(epsilon=0.1, length_scale=0.1, substeps=20)
+    ours = np.array([worst_spacing(P, s) for s in range(12)])
+    theirs = np.array([worst_spacing(spec, s) for s in range(12)])
+    assert ours.min() > 0.5
+    assert (theirs < 0.3).sum() >= 6
