@@ -59,8 +59,25 @@ lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
+# Env throughput (spread; engagement's bench_engagement.py runs after it once it exists) with
+# JaxMARL's ratio when `make install-peers` has run, and mpe2's; report in docs/benchmarks.
+PEERS_VENV  ?= .venv-peers
+PEERS_PY    := $(PEERS_VENV)/bin/python
+PEERS_STAMP := $(PEERS_VENV)/.installed
+BENCH_ENV_ARGS ?= --out docs/benchmarks/bench_env.md
+
 bench-env: install
-	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/bench_env.py --peers-python $(PEERS_PY) $(BENCH_ENV_ARGS)
+	@if [ -f benchmarks/bench_engagement.py ]; then $(PY) benchmarks/bench_engagement.py; fi
+
+# JaxMARL for bench-env, in its own venv (its pins are its own); never needed by `make test`.
+$(PEERS_STAMP): benchmarks/peers/requirements.txt
+	test -x $(PEERS_PY) || $(PYTHON) -m venv $(PEERS_VENV)
+	$(PEERS_PY) -m pip install -q --upgrade pip
+	$(PEERS_PY) -m pip install -r benchmarks/peers/requirements.txt
+	touch $(PEERS_STAMP)
+
+install-peers: $(PEERS_STAMP)
 
 # Trainer throughput, GFLOP/s vs a matmul roofline, PyTorch and seeds ratios (docs/benchmarks).
 bench-train: install
