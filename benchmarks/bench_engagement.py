@@ -221,9 +221,10 @@ def main(argv=None) -> str:
         "agent-step); at small N the N-linear parts and CPPC-GS dominate, so the measured growth "
         "lies between N and N². CPPC-GS runs every step under vmap (the reallocation cond has a "
         "batched predicate and becomes a select); at B = 1 it is a real branch and runs only "
-        "when a target dies. On a 2-core CPU one N = 60 step already fills the vector units, so "
-        "B > 1 adds little throughput; the wall times are the best of several calls on a shared "
-        "machine (see the load average above)."
+        "when a target dies. Batching amortises the per-step overheads of the small N = 60 "
+        "arrays but saturates by B = 64 on 2 cores. The wall times are the best of several "
+        "calls on a shared machine: under the load average above, repeated runs differ by up "
+        "to 2×."
     )
     report = "\n".join(out)
     if args.out:
