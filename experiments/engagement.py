@@ -46,6 +46,7 @@ _SMALL_ENV = {
     "num_obstacles": 2,
     "map_size": 30.0,
     "max_steps": 200,
+    "target_spawn_dist": 10.0,  # 15 m leaves no room for targets on a 30 m map
 }
 
 PRESETS = {
