@@ -76,8 +76,8 @@ class Timing:
 
 
 def scan_length(batch: int, num_agents: int = 5, work: float = 2e5) -> int:
-    """Scan steps per call: about `work`·25 agent-pair interactions per call, so that one call
-    of any size takes long enough to time (tens of ms) without taking minutes."""
+    """Scan steps per call: batch · steps · N² ≈ 25·work (`work` env-steps per call at N = 5),
+    so that a call of any size takes long enough to time (tens of ms) without taking minutes."""
     return int(np.clip(round(work * 25 / (batch * num_agents**2)), 4, 2000))
 
 

@@ -191,6 +191,20 @@ def test_reward_mix_local_term_and_collisions(x64):
         KEY, spread_state(pos, landmarks, dtype=jnp.float64), one_kind([0, 0, 0], [0.0, 0.0, 0.0])
     )
     np.testing.assert_allclose(reward, local, atol=1e-12)
+    only_mpe = envs_jax.make("spread", num_agents=3, num_landmarks=2, w_base=1.0, w_local=0.0)
+    _, _, reward, _, _ = jax.jit(only_mpe.step)(
+        KEY, spread_state(pos, landmarks, dtype=jnp.float64), one_kind([0, 0, 0], [0.0, 0.0, 0.0])
+    )
+    np.testing.assert_allclose(reward, mpe, atol=1e-12)
+
+
+def test_collision_needs_distance_strictly_below_the_sum_of_sizes(x64):
+    env = envs_jax.make("spread", num_agents=2, num_landmarks=1)  # sizes 0.05 + 0.05
+    step = jax.jit(env.step)
+    for gap, expected in [(0.1, 0), (0.0999, 1)]:
+        state = spread_state([[0.0, 0.0], [gap, 0.0]], [[0.0, 0.0]], dtype=jnp.float64)
+        _, _, _, _, info = step(KEY, state, one_kind([0, 0], [0.0, 0.0]))
+        np.testing.assert_array_equal(info["collisions"], [expected, expected])
 
 
 def test_contact_force_by_hand(x64):
