@@ -1,0 +1,226 @@
+"""`pdgn render RUN`: animate one greedy evaluation episode of a run's latest checkpoint.
+
+The episode is the trainer's evaluation episode (greedy kind, mean parameters, no ε; the same
+key splitting as `Trainer.rollout`), of one seed's restored agent, from the key
+`PRNGKey(--episode-seed)`; it is recorded in one compiled scan, then drawn by `envs_jax.render`.
+A fixed controller (os-scripted) has no parameters to restore: its controller runs as in the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from pdgn_jax.errors import UserError
+
+# Per env: states per GIF frame, frames per second, so that a default episode is a few seconds and
+# a few MB (400 engagement steps -> 101 frames).
+DEFAULT_EVERY = {"spread": 1, "engagement": 4}
+DEFAULT_FPS = {"spread": 4.0, "engagement": 10.0}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("run_dir", type=Path, metavar="RUN", help="a run directory (pdgn train)")
+    parser.add_argument("--seed", type=int, help="which of the run's seeds (default: its first)")
+    parser.add_argument(
+        "--out", type=Path, help="the GIF (default RUN/render-seed<i>.gif); a .png still beside it"
+    )
+    parser.add_argument(
+        "--episode-seed", type=int, default=0, help="key of the evaluation episode (default 0)"
+    )
+    parser.add_argument(
+        "--fps", type=float, help="frames per second (default: spread 4, engagement 10)"
+    )
+    parser.add_argument(
+        "--every", type=int, help="draw every k-th state (default: spread 1, engagement 4)"
+    )
+    parser.add_argument("--dpi", type=int, default=80, help="GIF resolution (default 80)")
+
+
+def run(args) -> int:
+    from envs_jax import render
+    from pdgn_jax.runner import load_run_config
+
+    config, seeds = load_run_config(args.run_dir)
+    seed = seeds[0] if args.seed is None else args.seed
+    if seed not in seeds:
+        raise UserError(f"seed {seed} is not in {args.run_dir} (its seeds: {seeds})")
+    every = DEFAULT_EVERY.get(config.env, 1) if args.every is None else args.every
+    fps = DEFAULT_FPS.get(config.env, 10.0) if args.fps is None else args.fps
+    if every < 1 or fps <= 0 or args.dpi < 10:
+        raise UserError(
+            f"need --every >= 1, --fps > 0, --dpi >= 10 (got {every}, {fps}, {args.dpi})"
+        )
+    if config.env not in render.DRAW:
+        raise UserError(f"pdgn render draws {', '.join(render.DRAW)}, not env {config.env!r}")
+    out = args.out or args.run_dir / f"render-seed{seed}.gif"
+    if out.suffix.lower() != ".gif":
+        raise UserError(f"--out {out}: the animation is a .gif")
+    if not out.parent.is_dir():
+        raise UserError(f"--out {out}: directory {out.parent} does not exist")
+
+    episode = record(args.run_dir, config, seeds, seed, args.episode_seed)
+    frames = render.save_animation(episode, out, every=every, fps=fps, dpi=args.dpi)
+    still = render.save_still(episode, out.with_suffix(".png"))
+    print(
+        f"pdgn: rendered {config.env}/{config.algo} seed {seed}, {episode.num_steps} steps "
+        f"(episode reward {float(episode.reward.sum()):.2f}) -> {out} ({len(frames)} frames), "
+        f"{still}"
+    )
+    return 0
+
+
+def restore_agent(run_dir: Path, trainer, seeds: list[int], seed: int):
+    """(agent state of `seed`, checkpoint episode) from the run's latest checkpoint.
+
+    Only the agents are read (a partial restore): the replay buffers, which can be GBs per seed,
+    are neither allocated nor loaded."""
+    import jax
+    import orbax.checkpoint as ocp
+
+    from pdgn_jax.checkpoint import Checkpoints
+
+    if not (run_dir / "checkpoints").is_dir():
+        raise UserError(f"{run_dir} has no checkpoints (train it first, or wait for one)")
+    checkpoints = Checkpoints(run_dir, trainer.config.ckpt_keep)
+    episode = checkpoints.latest()
+    checkpoints.close()
+    if episode is None:
+        raise UserError(f"no checkpoint in {checkpoints.directory}")
+    like = jax.eval_shape(lambda: trainer.init(seeds))
+    abstract = {
+        "seeds": {"agent": jax.tree.map(ocp.utils.to_shape_dtype_struct, like.seeds.agent)},
+        "episode": like.episode,
+    }
+    # the CheckpointManager's single unnamed item lives in <episode>/default
+    path = checkpoints.directory / str(episode) / "default"
+    try:
+        with ocp.PyTreeCheckpointer() as reader:
+            restored = reader.restore(
+                path,
+                args=ocp.args.PyTreeRestore(
+                    item=abstract,
+                    restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
+                    partial_restore=True,
+                ),
+            )
+    except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
+        first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
+        raise UserError(
+            f"checkpoint {path.parent} is corrupt or does not match this run's config "
+            f"({type(e).__name__}: {first})"
+        ) from None
+    # A partial restore hands back the placeholders of what the checkpoint lacks, unread.
+    got = jax.tree.leaves(restored["seeds"]["agent"])
+    want = jax.tree.leaves(abstract["seeds"]["agent"])
+    if any(not hasattr(g, "__array__") or g.shape != w.shape for g, w in zip(got, want)):
+        raise UserError(
+            f"checkpoint {path.parent} does not match this run's config (the agent's parameters "
+            "have other names or shapes)"
+        )
+    index = seeds.index(seed)
+    agent = jax.tree.map(lambda x: x[index], restored["seeds"]["agent"])
+    return agent, int(restored["episode"])
+
+
+def record_rollout(trainer, agent_state, key):
+    """The greedy evaluation episode of `Trainer.rollout` (same keys, same calls), recording every
+    state. -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
+    neighbors/neighbor_mask (the graph acted on), kind, param (clipped, of the chosen kind),
+    reward (mean over agents), done, and the env's fire outcome where it reports one."""
+    import jax
+    import jax.numpy as jnp
+
+    env = trainer.env
+    k_reset, k_steps = jax.random.split(key)
+    obs, env_state = env.reset(k_reset)
+    neighbors, mask = env.graph(env_state)
+
+    def step(carry, k):
+        env_state, obs, neighbors, mask = carry
+        k_act, k_env = jax.random.split(k)
+        action, _ = trainer.agent.act(
+            agent_state, obs, neighbors, mask, env_state, k_act, 0.0, True
+        )
+        next_obs, next_state, reward, done, info = env.step(k_env, env_state, action)
+        kind, param = env.clip_action(action)
+        out = {
+            "state": env_state,
+            "next_state": next_state,
+            "neighbors": neighbors,
+            "neighbor_mask": mask,
+            "next_neighbors": info["neighbors"],
+            "next_neighbor_mask": info["neighbor_mask"],
+            "kind": kind,
+            "param": param,
+            "reward": jnp.mean(reward),
+            "done": done,
+        }
+        if "fire_outcome" in info:
+            out["fire_outcome"] = info["fire_outcome"]
+        return (next_state, next_obs, info["neighbors"], info["neighbor_mask"]), out
+
+    init = (env_state, obs, neighbors, mask)
+    _, out = jax.lax.scan(step, init, jax.random.split(k_steps, env.max_steps))
+    return out
+
+
+def to_episode(env, recorded, label: str = ""):
+    """Cut a `record_rollout` at its first `done` and turn it into a numpy `render.Episode`."""
+    import jax
+    import numpy as np
+
+    from envs_jax import render
+
+    rec = jax.device_get(recorded)
+    done = np.asarray(rec["done"])
+    steps = int(np.argmax(done)) + 1 if done.any() else done.shape[0]
+
+    def states_and_final(now, after):  # s_0 … s_{T−1} from `now`, then s_T from `after`
+        return np.concatenate([np.asarray(now)[:steps], np.asarray(after)[steps - 1 : steps]])
+
+    state, nxt = rec["state"], rec["next_state"]
+    states = {
+        f.name: states_and_final(getattr(state, f.name), getattr(nxt, f.name))
+        for f in dataclasses.fields(state)
+    }
+    per_step = {
+        k: np.asarray(rec[k])[:steps] for k in ("kind", "param", "fire_outcome") if k in rec
+    }
+    authorized = None
+    if env.name == "engagement":
+        from envs_jax.engagement_dynamics import authorization
+
+        authorized = np.asarray(authorization(states["agent_type"][0], env.config.num_targets))
+    return render.Episode(
+        env=env.name,
+        config=env.config,
+        states=states,
+        neighbors=states_and_final(rec["neighbors"], rec["next_neighbors"]),
+        neighbor_mask=states_and_final(rec["neighbor_mask"], rec["next_neighbor_mask"]),
+        reward=np.asarray(rec["reward"])[:steps],
+        steps=per_step,
+        authorized=authorized,
+        label=label,
+    )
+
+
+def record(run_dir: Path, config, seeds: list[int], seed: int, episode_seed: int):
+    """The `render.Episode` of seed `seed`'s greedy evaluation episode from `episode_seed`."""
+    import jax
+
+    from pdgn_jax.trainer import Trainer
+
+    trainer = Trainer(config)
+    agent, ckpt_episode = restore_agent(Path(run_dir), trainer, seeds, seed)
+    rollout = jax.jit(lambda agent, key: record_rollout(trainer, agent, key))
+    recorded = rollout(agent, jax.random.PRNGKey(episode_seed))
+    plural = "" if ckpt_episode == 1 else "s"
+    weights = f"checkpoint after {ckpt_episode} episode{plural}"
+    if not config.learns:
+        weights = "fixed controller"
+    label = (
+        f"{config.env} · {config.algo} · seed {seed} · {weights} · greedy evaluation, "
+        f"episode seed {episode_seed}"
+    )
+    return to_episode(trainer.env, recorded, label)
