@@ -13,6 +13,7 @@ SET    ?=
 OUT    ?=
 
 RUN    ?=
+ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment report render bench-env bench-train \
 	install-peers install-torch constraints clean
@@ -47,8 +48,9 @@ experiment: install
 report: install
 	$(PDGN) report $(or $(OUT),runs/$(ENV)-$(PRESET))
 
+# make render RUN=runs/spread-quick/pdgn ARGS="--seed 2 --out pdgn.gif"
 render: install
-	$(PDGN) render $(RUN)
+	$(PDGN) render $(RUN) $(ARGS)
 
 # Freeze the current .venv into constraints.txt (jax pinned per Python version by hand).
 constraints: install
