@@ -44,11 +44,51 @@ class Checkpoints:
         try:
             return self.manager.restore(episode, args=ocp.args.StandardRestore(abstract))
         except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
-            first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
+            raise self._unusable(episode, e) from None
+
+    def restore_agents(self, like, episode: int | None = None):
+        """Only the agents of the saved runner state (a partial restore): the replay buffers,
+        GBs per seed at the engagement paper size, are neither allocated nor read.
+
+        like: a RunnerState or its `jax.eval_shape` -> (agents with a leading seed axis, episode)
+        """
+        episode = self.latest() if episode is None else episode
+        if episode is None:
+            raise UserError(f"no checkpoint in {self.directory}")
+        abstract = {
+            "seeds": {"agent": jax.tree.map(ocp.utils.to_shape_dtype_struct, like.seeds.agent)},
+            "episode": like.episode,
+        }
+        # the CheckpointManager's single unnamed item lives in <episode>/default
+        path = self.directory / str(episode) / "default"
+        try:
+            with ocp.PyTreeCheckpointer() as reader:
+                restored = reader.restore(
+                    path,
+                    args=ocp.args.PyTreeRestore(
+                        item=abstract,
+                        restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
+                        partial_restore=True,
+                    ),
+                )
+        except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
+            raise self._unusable(episode, e) from None
+        # A partial restore hands back the placeholders of what the checkpoint lacks, unread.
+        got = jax.tree.leaves(restored["seeds"]["agent"])
+        want = jax.tree.leaves(abstract["seeds"]["agent"])
+        if any(not hasattr(g, "__array__") or g.shape != w.shape for g, w in zip(got, want)):
             raise UserError(
-                f"checkpoint {self.directory / str(episode)} is corrupt or does not match this "
-                f"run's config ({type(e).__name__}: {first})"
-            ) from None
+                f"checkpoint {self.directory / str(episode)} does not match this run's config "
+                "(the agent's parameters have other names or shapes)"
+            )
+        return restored["seeds"]["agent"], int(restored["episode"])
+
+    def _unusable(self, episode: int, e: Exception) -> UserError:
+        first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
+        return UserError(
+            f"checkpoint {self.directory / str(episode)} is corrupt or does not match this "
+            f"run's config ({type(e).__name__}: {first})"
+        )
 
     def close(self) -> None:
         self.manager.close()

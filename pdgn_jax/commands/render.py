@@ -71,56 +71,22 @@ def run(args) -> int:
 
 
 def restore_agent(run_dir: Path, trainer, seeds: list[int], seed: int):
-    """(agent state of `seed`, checkpoint episode) from the run's latest checkpoint.
-
-    Only the agents are read (a partial restore): the replay buffers, which can be GBs per seed,
-    are neither allocated nor loaded."""
+    """(agent state of `seed`, checkpoint episode) from the run's latest checkpoint, reading only
+    the agents (not the replay buffers)."""
     import jax
-    import orbax.checkpoint as ocp
 
     from pdgn_jax.checkpoint import Checkpoints
 
     if not (run_dir / "checkpoints").is_dir():
         raise UserError(f"{run_dir} has no checkpoints (train it first, or wait for one)")
     checkpoints = Checkpoints(run_dir, trainer.config.ckpt_keep)
-    episode = checkpoints.latest()
-    checkpoints.close()
-    if episode is None:
-        raise UserError(f"no checkpoint in {checkpoints.directory}")
-    like = jax.eval_shape(lambda: trainer.init(seeds))
-    abstract = {
-        "seeds": {"agent": jax.tree.map(ocp.utils.to_shape_dtype_struct, like.seeds.agent)},
-        "episode": like.episode,
-    }
-    # the CheckpointManager's single unnamed item lives in <episode>/default
-    path = checkpoints.directory / str(episode) / "default"
     try:
-        with ocp.PyTreeCheckpointer() as reader:
-            restored = reader.restore(
-                path,
-                args=ocp.args.PyTreeRestore(
-                    item=abstract,
-                    restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
-                    partial_restore=True,
-                ),
-            )
-    except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
-        first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
-        raise UserError(
-            f"checkpoint {path.parent} is corrupt or does not match this run's config "
-            f"({type(e).__name__}: {first})"
-        ) from None
-    # A partial restore hands back the placeholders of what the checkpoint lacks, unread.
-    got = jax.tree.leaves(restored["seeds"]["agent"])
-    want = jax.tree.leaves(abstract["seeds"]["agent"])
-    if any(not hasattr(g, "__array__") or g.shape != w.shape for g, w in zip(got, want)):
-        raise UserError(
-            f"checkpoint {path.parent} does not match this run's config (the agent's parameters "
-            "have other names or shapes)"
-        )
+        like = jax.eval_shape(lambda: trainer.init(seeds))
+        agents, episode = checkpoints.restore_agents(like)
+    finally:
+        checkpoints.close()
     index = seeds.index(seed)
-    agent = jax.tree.map(lambda x: x[index], restored["seeds"]["agent"])
-    return agent, int(restored["episode"])
+    return jax.tree.map(lambda x: x[index], agents), episode
 
 
 def record_rollout(trainer, agent_state, key):
