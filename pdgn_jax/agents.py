@@ -113,12 +113,20 @@ class ParamAgent:
         return 2.0 * (x - self.low) / (self.high - self.low) - 1.0
 
     def parameters(self, actor_params, obs, neighbors, mask, key=None):
-        """x(o, C; θ) f[N, K]: a reparametrised sample of the squashed Gaussian, or its mode
-        (the squashed mean) when key is None. Also returns the attention weights."""
+        """x(o, C; θ) f[..., N, K]: a reparametrised sample of the squashed Gaussian, or its mode
+        (the squashed mean) when key is None. Also returns the attention weights.
+        One graph takes one key; a batch of graphs f[B, N, obs_dim] takes keys u32[B, 2], one
+        per graph (the networks run on the whole batch, the draws stay per graph)."""
         mean, log_std, attention = self.actor.apply(actor_params, obs, neighbors, mask)
-        dist, squash = policy(mean, log_std, self.low, self.high)
-        x = squash.forward(mean) if key is None else dist.sample(seed=key)
-        return x, attention
+        if key is None:
+            return policy(mean, log_std, self.low, self.high)[1].forward(mean), attention
+
+        def draw(mean, log_std, key):
+            return policy(mean, log_std, self.low, self.high)[0].sample(seed=key)
+
+        for _ in range(mean.ndim - 2):  # one key per graph
+            draw = jax.vmap(draw)
+        return draw(mean, log_std, key), attention
 
     def q_values(self, critic_params, obs, x):
         return self.critic.apply(critic_params, obs, self.normalise(x))
@@ -137,11 +145,10 @@ class ParamAgent:
         """y f[B, N] with the target networks on o′ and the *stored* graph C_t (the topological
         stability constraint: one graph for both steps)."""
 
-        def next_q_max(next_obs, neighbors, mask):
-            x, _ = self.parameters(state.actor_target, next_obs, neighbors, mask)
-            return jnp.max(self.q_values(state.critic_target, next_obs, x), axis=-1)
-
-        next_q = jax.vmap(next_q_max)(batch.next_obs, batch.neighbors, batch.neighbor_mask)
+        x, _ = self.parameters(
+            state.actor_target, batch.next_obs, batch.neighbors, batch.neighbor_mask
+        )
+        next_q = jnp.max(self.q_values(state.critic_target, batch.next_obs, x), axis=-1)
         return td_target(batch.reward, batch.terminal, next_q, self.config.gamma)
 
     def critic_loss(self, critic_params, batch: Transition, targets: jax.Array) -> jax.Array:
@@ -155,21 +162,16 @@ class ParamAgent:
         b = batch.obs.shape[0]
         keys = jax.random.split(key, b) if c.actor_loss_sample else None
 
-        def one(obs, neighbors, mask, k):
-            return self.parameters(actor_params, obs, neighbors, mask, k)
-
-        x, attention = jax.vmap(one)(batch.obs, batch.neighbors, batch.neighbor_mask, keys)
+        graph = (batch.neighbors, batch.neighbor_mask)  # C_t, for o and for o′
+        x, attention = self.parameters(actor_params, batch.obs, *graph, keys)
         objective = actor_objective(
             self.q_values(jax.lax.stop_gradient(critic_params), batch.obs, x)
         )
         if c.trr_weight == 0.0:
             return objective, (objective, jnp.zeros(()))
 
-        def next_attention(next_obs, neighbors, mask):  # G(o′, C_t), a fixed target
-            return self.parameters(trr_params, next_obs, neighbors, mask)[1]
-
-        target = jax.vmap(next_attention)(batch.next_obs, batch.neighbors, batch.neighbor_mask)
-        _, valid = jax.vmap(neighbourhood)(batch.neighbors, batch.neighbor_mask)
+        target = self.parameters(trr_params, batch.next_obs, *graph)[1]  # G(o′, C_t), fixed
+        _, valid = neighbourhood(*graph)
         trr = trr_loss(attention, target, valid, c.trr_direction)
         return objective + c.trr_weight * trr, (objective, trr)
 

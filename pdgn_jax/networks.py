@@ -1,8 +1,11 @@
 """Flax networks of P-DGN and its baselines (paper §3.3–3.4, sizes §4.1.3 and §4.2).
 
-Every module works on one graph: obs f[N, obs_dim] with neighbours i32[N, K]; batches of
-transitions are handled by `jax.vmap` at the call site. Dense layers use Kaiming (He) normal
-initialisation and zero biases, as in the paper ("Kaiming initialization").
+Every module works on one graph, obs f[N, obs_dim] with neighbours i32[N, K], or on a batch of
+graphs with leading axes (f[B, N, obs_dim], i32[B, N, K]), with the same parameters. The update
+passes whole batches rather than vmapping a one-graph call: XLA:CPU then sees 2-D weight-gradient
+matmuls (rows × in)ᵀ·(rows × out) instead of contractions over (graph, agent) or per-seed batched
+ones, which it emitted with a transposing copy and ran at a third of the matmul rate. Dense layers
+use Kaiming (He) normal initialisation and zero biases, as in the paper ("Kaiming initialization").
 """
 
 from __future__ import annotations
@@ -17,8 +20,17 @@ import jax.numpy as jnp
 kaiming = nn.initializers.he_normal()
 
 
+class Dense(nn.Dense):
+    """nn.Dense on the rows of x flattened to 2-D (same parameters and result, one contraction
+    axis for the weight gradient; see the module docstring)."""
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        y = super().__call__(x.reshape(-1, x.shape[-1]))
+        return y.reshape(*x.shape[:-1], self.features)
+
+
 def dense(features: int, name: str | None = None) -> nn.Dense:
-    return nn.Dense(features, kernel_init=kaiming, bias_init=nn.initializers.zeros, name=name)
+    return Dense(features, kernel_init=kaiming, bias_init=nn.initializers.zeros, name=name)
 
 
 class MLP(nn.Module):
@@ -37,12 +49,22 @@ class MLP(nn.Module):
 
 
 def neighbourhood(neighbors: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """B+(i) = {i} ∪ B(i) as slots: (index i32[N, K+1], valid bool[N, K+1]); self is slot 0."""
-    n = neighbors.shape[0]
-    self_idx = jnp.arange(n, dtype=neighbors.dtype)[:, None]
-    index = jnp.concatenate([self_idx, neighbors], axis=1)
-    valid = jnp.concatenate([jnp.ones((n, 1), bool), mask], axis=1)
+    """B+(i) = {i} ∪ B(i) as slots: (index i32[..., N, K+1], valid bool[..., N, K+1]); self is
+    slot 0."""
+    lead, n = neighbors.shape[:-2], neighbors.shape[-2]
+    self_idx = jnp.broadcast_to(jnp.arange(n, dtype=neighbors.dtype)[:, None], (*lead, n, 1))
+    index = jnp.concatenate([self_idx, neighbors], axis=-1)
+    valid = jnp.concatenate([jnp.ones((*lead, n, 1), bool), mask], axis=-1)
     return index, valid
+
+
+def gather_slots(x: jax.Array, index: jax.Array) -> jax.Array:
+    """x[index] per graph: x f[..., N, H, d], index i32[..., N, S] -> f[..., N, S, H, d]."""
+    *lead, n, heads, d = x.shape
+    s = index.shape[-1]
+    flat = x.reshape(-1, n, heads * d)
+    rows = jnp.take_along_axis(flat, index.reshape(-1, n * s, 1), axis=1)
+    return rows.reshape(*lead, n, s, heads, d)
 
 
 class RelationKernel(nn.Module):
@@ -50,7 +72,8 @@ class RelationKernel(nn.Module):
 
     α^m_ij = softmax_j∈B+(i) (W_Q^m h_i · W_K^m h_j / √d_k); h'_i = σ(concat_m Σ_j α^m_ij W_V^m h_j)
     with σ a single ReLU layer. `hidden` is the width of all heads together (d_k = hidden/heads).
-    Returns (h' f[N, out], attention f[N, heads, K+1]); masked slots get exactly zero weight.
+    Returns (h' f[..., N, out], attention f[..., N, heads, K+1]); masked slots get exactly zero
+    weight.
     """
 
     hidden: int
@@ -59,25 +82,26 @@ class RelationKernel(nn.Module):
 
     @nn.compact
     def __call__(self, h: jax.Array, neighbors: jax.Array, mask: jax.Array):
-        n = h.shape[0]
-        d_k = self.hidden // self.heads
+        heads_shape = (*h.shape[:-1], self.heads, self.hidden // self.heads)
+        d_k = heads_shape[-1]
         index, valid = neighbourhood(neighbors, mask)
-        q = dense(self.hidden, "query")(h).reshape(n, self.heads, d_k)
-        k = dense(self.hidden, "key")(h).reshape(n, self.heads, d_k)[index]  # [N, K+1, H, d_k]
-        v = dense(self.hidden, "value")(h).reshape(n, self.heads, d_k)[index]
-        logits = jnp.einsum("nhd,nshd->nhs", q, k) / jnp.sqrt(d_k).astype(h.dtype)
+        q = dense(self.hidden, "query")(h).reshape(heads_shape)
+        k = gather_slots(dense(self.hidden, "key")(h).reshape(heads_shape), index)  # [N, K+1, H, d]
+        v = gather_slots(dense(self.hidden, "value")(h).reshape(heads_shape), index)
+        logits = jnp.einsum("...nhd,...nshd->...nhs", q, k) / jnp.sqrt(d_k).astype(h.dtype)
         # A large finite negative (not −inf) keeps gradients finite; exp underflows to exactly 0.
-        logits = jnp.where(valid[:, None, :], logits, -1e30)
+        logits = jnp.where(valid[..., None, :], logits, -1e30)
         attention = jax.nn.softmax(logits, axis=-1)
-        mixed = jnp.einsum("nhs,nshd->nhd", attention, v).reshape(n, self.hidden)
+        mixed = jnp.einsum("...nhs,...nshd->...nhd", attention, v)
+        mixed = mixed.reshape(*h.shape[:-1], self.hidden)
         return nn.relu(dense(self.out, "out")(mixed)), attention
 
 
 class Actor(nn.Module):
     """Encoder → `n_conv` relation kernels → DenseNet concat [h0, h1, …] → Gaussian policy head.
 
-    Returns (mean f[N, K], log_std f[N, K], attention f[n_conv, N, heads, K+1]) in the
-    unsquashed space; `policy` turns them into parameters within each kind's range. With
+    Returns (mean f[..., N, K], log_std f[..., N, K], attention f[..., n_conv, N, heads, K+1]) in
+    the unsquashed space; `policy` turns them into parameters within each kind's range. With
     n_conv = 0 this is P-DQN's actor (encoder → Gaussian head).
     """
 
@@ -106,9 +130,10 @@ class Actor(nn.Module):
         mean = dense(self.num_kinds, "mean")(x)
         log_std = jnp.clip(dense(self.num_kinds, "log_std")(x), self.log_std_min, self.log_std_max)
         if attentions:
-            attention = jnp.stack(attentions)
+            attention = jnp.stack(attentions, axis=-4)
         else:
-            attention = jnp.zeros((0, obs.shape[0], self.heads, neighbors.shape[1] + 1), obs.dtype)
+            n, slots = obs.shape[-2], neighbors.shape[-1] + 1
+            attention = jnp.zeros((*obs.shape[:-2], 0, n, self.heads, slots), obs.dtype)
         return mean, log_std, attention
 
 
