@@ -69,6 +69,12 @@ class TrainConfig:
     eval_every: int = 20  # episodes between greedy evaluations
     eval_episodes: int = 10  # greedy episodes averaged per evaluation
     chunk_episodes: int = 20  # episodes per compiled call (Python logs in between)
+    # How the seeds' gradient steps share one program. "map": each seed's updates in turn
+    # (lax.map; collection and evaluation stay vmapped), so XLA:CPU sees one seed's 2-D matmuls;
+    # "vmap": every matmul batched over seeds, which XLA:CPU runs ~8% slower here (paper config,
+    # 2 cores: 5 seeds at 0.99x vs 0.92x the speed of 5 one-seed runs) but an accelerator favours.
+    # Same results up to float rounding; docs/benchmarks/bench_train.md measures both.
+    seed_axis: str = "map"
     ckpt_every: int = 500  # episodes between checkpoints
     ckpt_keep: int = 3
 
@@ -79,6 +85,7 @@ class TrainConfig:
             "lr_schedule": ("robbins_monro", "constant"),
             "trr_target": ("online", "target"),
             "trr_direction": ("forward", "reverse"),
+            "seed_axis": ("vmap", "map"),
         }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:

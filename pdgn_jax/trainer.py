@@ -53,6 +53,13 @@ class Trainer:
         self.config = config
         self.env = env if env is not None else make_env(config)
         self.agent = make_agent(config, self.env)
+        # Under the seeds' vmap, "map" runs the updates seed after seed (lax.map in the same
+        # program, via sequential_vmap): XLA:CPU runs one seed's 2-D matmuls faster than
+        # per-seed batched ones (config.seed_axis).
+        updates = self._scan_updates
+        if config.seed_axis == "map":
+            updates = jax.custom_batching.sequential_vmap(updates)
+        self._updates = updates
 
     # Trainers with equal configs share compiled chunks (jit keys on the static `self`).
     def _key(self):
@@ -146,17 +153,20 @@ class Trainer:
 
     # UPDATE
     def learn(self, agent_state, buffer: ReplayBuffer, key: jax.Array):
-        """`epoch` gradient steps, each on `batch_size` transitions sampled uniformly."""
+        """`epoch` gradient steps, each on `batch_size` transitions sampled uniformly.
 
-        def one(agent_state, k):
-            k_sample, k_update = jax.random.split(k)
-            batch = sample(buffer, k_sample, self.config.batch_size)
-            return self.agent.update(agent_state, batch, k_update)
-
-        agent_state, losses = jax.lax.scan(
-            one, agent_state, jax.random.split(key, self.config.epoch)
-        )
+        The batches are drawn first (the same draws as sampling before each step), so that with
+        `seed_axis = "map"` only the updates, not the buffer, go through the per-seed loop."""
+        keys = jax.vmap(jax.random.split)(jax.random.split(key, self.config.epoch))
+        batches = jax.vmap(lambda k: sample(buffer, k, self.config.batch_size))(keys[:, 0])
+        agent_state, losses = self._updates(agent_state, batches, keys[:, 1])
         return agent_state, jax.tree.map(jnp.mean, losses)
+
+    def _scan_updates(self, agent_state, batches: Transition, keys: jax.Array):
+        def one(agent_state, batch_key):
+            return self.agent.update(agent_state, *batch_key)
+
+        return jax.lax.scan(one, agent_state, (batches, keys))
 
     def episode(self, seed: SeedState, episode: jax.Array):
         """One training episode of one seed; `episode` must be shared (unbatched) across seeds."""
