@@ -88,11 +88,14 @@ class RelationKernel(nn.Module):
         q = dense(self.hidden, "query")(h).reshape(heads_shape)
         k = gather_slots(dense(self.hidden, "key")(h).reshape(heads_shape), index)  # [N, K+1, H, d]
         v = gather_slots(dense(self.hidden, "value")(h).reshape(heads_shape), index)
-        logits = jnp.einsum("...nhd,...nshd->...nhs", q, k) / jnp.sqrt(d_k).astype(h.dtype)
+        # Products and sums, not einsums: as einsums XLA made each (agent, head) pair a tiny
+        # batched matmul (1×d_k @ d_k×slots); elementwise it fuses them with the slot gather.
+        logits = jnp.swapaxes(jnp.sum(q[..., None, :, :] * k, axis=-1), -1, -2)
+        logits = logits / jnp.sqrt(d_k).astype(h.dtype)
         # A large finite negative (not −inf) keeps gradients finite; exp underflows to exactly 0.
         logits = jnp.where(valid[..., None, :], logits, -1e30)
         attention = jax.nn.softmax(logits, axis=-1)
-        mixed = jnp.einsum("...nhs,...nshd->...nhd", attention, v)
+        mixed = jnp.sum(jnp.swapaxes(attention, -1, -2)[..., None] * v, axis=-3)
         mixed = mixed.reshape(*h.shape[:-1], self.hidden)
         return nn.relu(dense(self.out, "out")(mixed)), attention
 
