@@ -1,0 +1,616 @@
+"""Trainer throughput of P-DGN on spread (paper config), its GFLOP/s against a matmul roofline,
+against PyTorch, and 5 vmapped seeds against 5 sequential runs.
+
+    make bench-train                      # writes docs/benchmarks/bench_train.md
+    .venv/bin/python benchmarks/bench_train.py [--quick] [--rounds R] [--out PATH] [--no-torch]
+
+Measured in one run, so that ratios share the (noisy, shared) machine's state; every timing is
+repeated in interleaved rounds and reported as the median (and the best) of the rounds, with the
+CPU time of this process (all threads) beside the wall time: CPU time/wall time says how many
+cores the program kept busy, and other processes' load moves it less than the wall time.
+1. update step (`ParamAgent.update`, S = 512 transitions × N = 5 agents, `epoch` steps scanned
+   in one program like `Trainer.learn`) for 1 seed and 5 vmapped seeds; training
+   (`Trainer.train_chunk`: collection + `epoch` updates per episode) for 1 seed, 5 vmapped seeds
+   and 5 sequential 1-seed runs; compile times apart;
+2. GFLOP/s of the update: FLOPs from XLA's cost analysis, cross-checked with an analytic count of
+   the networks' matmuls, against (a) a 2048³ f32 matmul and (b) the update's own matmul shapes
+   (forward, input-gradient and weight-gradient forms, weighted by use) timed alone;
+3. the same update in PyTorch eager (`benchmarks/torch_update.py`, subprocess per round, same
+   threads), when torch is installed (`make install-torch`), after checking that both compute the
+   same step: one deterministic update (policy mean) from the same parameters and batch;
+4. the update compiled with this jaxlib's default YNNPACK fusions (what `pdgn_jax` turns off, see
+   pdgn_jax/__init__.py) beside the project's setting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+import pdgn_jax  # noqa: F401  (first: sets XLA_FLAGS before JAX starts its CPU backend)
+from pdgn_jax.config import TrainConfig, resolve
+from pdgn_jax.replay import ReplayBuffer, sample
+from pdgn_jax.trainer import RunnerState, Trainer
+
+ROOT = Path(__file__).resolve().parent.parent
+TORCH_SCRIPT = ROOT / "benchmarks" / "torch_update.py"
+SEEDS = 5
+YNN_DEFAULT = {  # this jaxlib's default YNNPACK fusions (dots, reductions), for the side-by-side
+    "xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_INDIVIDUAL_DOT,"
+    "LIBRARY_FUSION_TYPE_REDUCE"
+}
+TARGETS = {"roofline": 0.60, "torch": 2.0, "seeds": 1.0}
+BEGIN, END = "<!-- bench_train output: begin -->", "<!-- bench_train output: end -->"
+
+
+# TIMING
+@dataclasses.dataclass
+class Timing:
+    walls: list[float]
+    cpus: list[float]
+    compile_s: float = float("nan")
+
+    @property
+    def wall(self) -> float:
+        return float(np.median(self.walls))
+
+    @property
+    def best(self) -> float:
+        return float(min(self.walls))
+
+    @property
+    def cores(self) -> float:
+        return float(np.median(self.cpus) / np.median(self.walls))
+
+
+def run_once(fn: Callable, *args) -> tuple[float, float, object]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
+def compile_timed(jitted, *args, options=None):
+    t0 = time.perf_counter()
+    compiled = jitted.lower(*args).compile(compiler_options=options)
+    return compiled, time.perf_counter() - t0
+
+
+# SETUP
+def filled_state(trainer: Trainer, seeds: list[int], episodes: int = 8) -> RunnerState:
+    """Seeds past warm-up with full buffers: `episodes` ε = 1 episodes collected per seed, tiled
+    over the whole ring buffer (realistic memory footprint and sampling)."""
+    state = trainer.init(seeds)
+
+    def one(seed):
+        keys = jax.random.split(seed.key, episodes)
+        traj, _, _ = jax.vmap(lambda k: trainer.rollout(seed.agent, k, 1.0, False))(keys)
+        flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), traj)
+        cap = seed.buffer.capacity
+        index = jnp.arange(cap) % flat.reward.shape[0]
+        data = jax.tree.map(lambda x: x[index], flat)
+        size = jnp.asarray(cap, jnp.int32)
+        return seed.replace(
+            buffer=ReplayBuffer(data=data, position=jnp.zeros_like(size), size=size)
+        )
+
+    seeds_state = jax.jit(jax.vmap(one))(state.seeds)
+    return RunnerState(seeds=seeds_state, episode=jnp.asarray(trainer.config.warmup_episodes))
+
+
+def pick(tree, i):
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+def pick_range(tree, i):
+    return jax.tree.map(lambda x: x[i : i + 1], tree)
+
+
+# FLOPS
+def dense_layers(config: TrainConfig, env) -> dict[str, list[tuple[int, int]]]:
+    """(in, out) of every dense layer, by network part."""
+    enc = [env.obs_dim, *config.encoder_hidden, config.encoder_out]
+    e, h = config.encoder_out, config.conv_hidden
+    conv = [(e, h)] * 3 + [(h, e)]  # query, key, value, out
+    pol = [e * (config.n_conv + 1), *config.policy_hidden]
+    crit = [env.obs_dim + env.num_kinds, *config.critic_hidden, env.num_kinds]
+    return {
+        "encoder": list(zip(enc[:-1], enc[1:])),
+        "conv": conv * config.n_conv,
+        "policy": list(zip(pol[:-1], pol[1:])) + [(pol[-1], env.num_kinds)] * 2,
+        "critic": list(zip(crit[:-1], crit[1:])),
+    }
+
+
+def matmul_uses(config: TrainConfig, env) -> list[tuple[str, int, int, int]]:
+    """Every matmul of one update as (form, in, out, count) over M = S·N rows; form is `fwd`
+    (x·W), `dx` (dy·Wᵀ) or `dw` (xᵀ·dy). Passes: TD target (target actor + target critic forward),
+    critic loss (forward + backward, no dx into the data), actor loss (actor forward + backward,
+    no dx into o; critic forward + dx only, its weights frozen), TRR target (encoder + kernels)."""
+    layers = dense_layers(config, env)
+    actor = layers["encoder"] + layers["conv"] + layers["policy"]
+    trunk = layers["encoder"] + layers["conv"]
+    critic = layers["critic"]
+    uses: dict[tuple[str, int, int], int] = {}
+
+    def add(form, shapes, skip_first=False):
+        for i, (a, b) in enumerate(shapes):
+            if not (skip_first and i == 0):
+                uses[(form, a, b)] = uses.get((form, a, b), 0) + 1
+
+    add("fwd", actor + critic)  # TD target on o′
+    add("fwd", critic), add("dw", critic), add("dx", critic, skip_first=True)  # critic loss
+    add("fwd", actor), add("dw", actor), add("dx", actor, skip_first=True)  # actor
+    add("fwd", critic), add("dx", critic)  # frozen critic in the actor loss
+    add("fwd", trunk)  # TRR target G(o′, C_t)
+    return [(f, a, b, n) for (f, a, b), n in uses.items()]
+
+
+def analytic_flops(config: TrainConfig, env) -> float:
+    rows = config.batch_size * env.num_agents
+    dense = sum(2 * rows * a * b * n for _, a, b, n in matmul_uses(config, env))
+    # attention logits and mixing: H·(K+1)·d_k multiply-adds each, per row, per kernel and pass
+    # (forward on o, o′ (target), o′ (TRR); backward ×2 on o)
+    slots = env.num_neighbors + 1
+    attention = 2 * rows * 2 * slots * config.conv_hidden * config.n_conv * 5
+    return float(dense + attention)
+
+
+def cost_flops(compiled) -> float:
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost.get("flops", float("nan")))
+
+
+# ROOFLINE
+def matmul_program(form: str, m: int, a: int, b: int, seeds: int | None, iters: int):
+    """`iters` matmuls of one form in a loop, each depending on the last (no hoisting, no
+    allocation between them); returns (compiled fn, args, flops per call)."""
+    lead = () if seeds is None else (seeds,)
+    key = jax.random.PRNGKey(0)
+    x = jax.random.normal(key, (*lead, m, a))
+    w = jax.random.normal(key, (*lead, a, b))
+    dy = jax.random.normal(key, (*lead, m, b))
+    bd = ((0,), (0,)) if seeds else ((), ())
+    o = len(lead)
+    ops = {
+        "fwd": lambda x, w, dy: lax.dot_general(x, w, (((o + 1,), (o,)), bd)),
+        "dx": lambda x, w, dy: lax.dot_general(dy, w, (((o + 1,), (o + 1,)), bd)),
+        "dw": lambda x, w, dy: lax.dot_general(x, dy, (((o,), (o,)), bd)),
+    }
+    op = ops[form]
+
+    def loop(x, w, dy):
+        def body(_, carry):
+            total, x, w = carry
+            out = lax.optimization_barrier(op(x, w, dy))
+            # a carry through the cheapest operand: the matmul cannot be hoisted
+            return (
+                (total + out.ravel()[0], x * 1.0001, w)
+                if form == "dw"
+                else (
+                    total + out.ravel()[0],
+                    x,
+                    w * 1.0001,
+                )
+            )
+
+        return lax.fori_loop(0, iters, body, (jnp.zeros(()), x, w))[0]
+
+    compiled = jax.jit(loop).lower(x, w, dy).compile()
+    return compiled, (x, w, dy), 2.0 * m * a * b * iters * (seeds or 1)
+
+
+def roofline(config, env, rounds: int, quick: bool) -> dict:
+    """GFLOP/s of a large matmul and of the update's matmul mix (1 seed and batched over seeds)."""
+    big_n = 1024 if quick else 2048
+    big = matmul_program("fwd", big_n, big_n, big_n, None, 3)
+    rows = config.batch_size * env.num_agents
+    uses = matmul_uses(config, env)
+    progs = {"big": big}
+    for seeds in (None, SEEDS):
+        for form, a, b, _ in uses:
+            iters = max(2, int(4e9 / (2 * rows * a * b * (seeds or 1))))
+            progs[(seeds, form, a, b)] = matmul_program(form, rows, a, b, seeds, iters)
+    times = {k: [] for k in progs}
+    for _ in range(rounds):
+        for k, (fn, args, _) in progs.items():
+            fn(*args).block_until_ready()
+            times[k].append(run_once(fn, *args)[0])
+    rate = {k: progs[k][2] / float(np.median(times[k])) / 1e9 for k in progs}
+    out = {"big_n": big_n, "big": rate["big"], "shapes": []}
+    for seeds in (None, SEEDS):
+        flops = sum(2.0 * rows * a * b * n * (seeds or 1) for _, a, b, n in uses)
+        secs = sum(
+            2.0 * rows * a * b * n * (seeds or 1) / (rate[(seeds, f, a, b)] * 1e9)
+            for f, a, b, n in uses
+        )
+        out["mix_1" if seeds is None else "mix_5"] = flops / secs / 1e9
+    for form, a, b, n in sorted(uses, key=lambda u: -u[1] * u[2] * u[3]):
+        out["shapes"].append((form, a, b, n, rate[(None, form, a, b)], rate[(SEEDS, form, a, b)]))
+    return out
+
+
+# UPDATE
+def update_programs(trainer: Trainer, state: RunnerState, options=None):
+    """(1 seed, 5 vmapped seeds) programs of `epoch` updates each on one sampled batch."""
+    agent, c = trainer.agent, trainer.config
+
+    def steps(agent_state, batch, key):
+        return lax.scan(
+            lambda s, k: agent.update(s, batch, k), agent_state, jax.random.split(key, c.epoch)
+        )
+
+    mapped_steps = jax.custom_batching.sequential_vmap(steps)  # seed_axis = "map"
+
+    def updates(agent_state, buffer, key, steps=steps):
+        k_sample, k_steps = jax.random.split(key)
+        return steps(agent_state, sample(buffer, k_sample, c.batch_size), k_steps)
+
+    keys = jax.random.split(jax.random.PRNGKey(7), SEEDS)
+    seeds = state.seeds
+    args1 = (pick(seeds.agent, 0), pick(seeds.buffer, 0), keys[0])
+    args5 = (seeds.agent, seeds.buffer, keys)
+    one, c1 = compile_timed(jax.jit(updates), *args1, options=options)
+    many, c5 = compile_timed(jax.jit(jax.vmap(updates)), *args5, options=options)
+
+    def mapped(agent_state, buffer, key):  # the buffer stays out of the per-seed loop
+        return updates(agent_state, buffer, key, steps=mapped_steps)
+
+    seq, _ = compile_timed(jax.jit(jax.vmap(mapped)), *args5, options=options)
+    # FLOPs of one gradient step (cost analysis counts a loop body once: use the step alone)
+    batch = sample(pick(seeds.buffer, 0), keys[0], c.batch_size)
+    step1 = jax.jit(agent.update).lower(args1[0], batch, keys[1]).compile()
+    batches = jax.vmap(lambda b, k: sample(b, k, c.batch_size))(seeds.buffer, keys)
+    step5 = jax.jit(jax.vmap(agent.update)).lower(seeds.agent, batches, keys).compile()
+    return {
+        "one": (one, args1, c1),
+        "many": (many, args5, c5),
+        "map": (seq, args5, c5),
+        "flops1": cost_flops(step1),
+        "flops5": cost_flops(step5),
+    }
+
+
+# TRAINING
+def chunk_programs(trainer: Trainer, state: RunnerState, episodes: int):
+    """Compiled `Trainer.train_chunk` for 5 seeds (seed_axis "map" and "vmap") and for 1 seed
+    (used 5 times in sequence)."""
+    singles = [
+        RunnerState(seeds=pick_range(state.seeds, i), episode=state.episode) for i in range(SEEDS)
+    ]
+    out = {}
+    for axis in ("map", "vmap"):
+        variant = Trainer(dataclasses.replace(trainer.config, seed_axis=axis), trainer.env)
+        copy = jax.tree.map(jnp.copy, state)  # train_chunk donates its state: keep the caller's
+        compiled, seconds = compile_timed(Trainer.train_chunk, variant, copy, episodes)
+        out[axis] = (compiled, copy, seconds)
+    one, c1 = compile_timed(Trainer.train_chunk, trainer, singles[0], episodes)
+    out["one"] = (one, singles, c1)
+    return out
+
+
+def run_chunk(compiled, state: RunnerState, episode):
+    """One call; returns the new state (the old one is donated) and (wall, cpu)."""
+    state = state.replace(episode=jnp.asarray(episode, jnp.int32))  # no eval inside the chunk
+    wall, cpu, (state, _) = run_once(compiled, state)
+    return state, wall, cpu
+
+
+# TORCH
+def torch_available() -> bool:
+    try:
+        import importlib.util
+
+        return importlib.util.find_spec("torch") is not None
+    except ValueError:
+        return False
+
+
+def torch_check(trainer: Trainer, state: RunnerState, tmp: Path) -> dict | None:
+    """One deterministic update (policy mean, fresh optimisers) in JAX and in torch_update.py from
+    the same parameters and batch -> max relative differences of losses and updated kernels."""
+    config = dataclasses.replace(trainer.config, actor_loss_sample=False)
+    agent = Trainer(config, trainer.env).agent
+    seed = pick(state.seeds, 0)
+    agent_state = agent.init(jax.random.PRNGKey(1))
+    batch = sample(seed.buffer, jax.random.PRNGKey(2), config.batch_size)
+    arrays = {f"batch/{k}": np.asarray(v) for k, v in vars(batch).items()}
+    for net in ("actor", "critic", "actor_target", "critic_target"):
+        for path, leaf in jax.tree_util.tree_flatten_with_path(getattr(agent_state, net))[0]:
+            names = [p.key for p in path][1:]  # drop "params"
+            arrays["/".join([net, *names])] = np.asarray(leaf)
+    file = tmp / "torch_check.npz"
+    np.savez(file, **arrays)
+    new_state, losses = jax.jit(agent.update)(agent_state, batch, jax.random.PRNGKey(3))
+    cmd = [sys.executable, str(TORCH_SCRIPT), "--check", str(file)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    file.unlink()
+    if out.returncode != 0:
+        print(out.stderr[-2000:], file=sys.stderr)
+        return None
+    ref = json.loads(out.stdout.strip().splitlines()[-1])
+    loss_diff = max(
+        abs(ref["losses"][k] - float(losses[k])) / max(abs(float(losses[k])), 1e-12)
+        for k in ref["losses"]
+    )
+    kernel_diff = 0.0
+    for name, value in ref["kernels"].items():
+        net, *path = name.split("/")
+        ours = getattr(new_state, net)["params"]
+        for p in path:
+            ours = ours[p]
+        ours, theirs = np.asarray(ours), np.asarray(value, np.float32)
+        kernel_diff = max(kernel_diff, float(np.max(np.abs(ours - theirs)) / np.max(np.abs(ours))))
+    return {"losses": loss_diff, "kernels": kernel_diff, "values": ref["losses"]}
+
+
+def torch_round(steps: int) -> dict | None:
+    cmd = [
+        sys.executable,
+        str(TORCH_SCRIPT),
+        "--steps",
+        str(steps),
+        "--threads",
+        str(os.cpu_count()),
+    ]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    if out.returncode != 0:
+        print(out.stderr[-2000:], file=sys.stderr)
+        return None
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+# REPORT
+def header() -> list[str]:
+    cpu = platform.processor() or "?"
+    if Path("/proc/cpuinfo").exists():
+        names = [ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if "model name" in ln]
+        cpu = names[0] if names else cpu
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    import jaxlib
+
+    return [
+        f"- machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}",
+        f"- load average at start (1, 5, 15 min): {load}",
+        f"- python {platform.python_version()}, jax / jaxlib {jax.__version__} / "
+        f"{jaxlib.__version__}"
+        f" on {jax.devices()[0].platform}, x64 {jax.config.jax_enable_x64}",
+        f"- XLA_FLAGS (after `import pdgn_jax`): `{os.environ.get('XLA_FLAGS', '')}`",
+    ]
+
+
+def fmt_time(t: Timing, per: int = 1) -> str:
+    return f"{1e3 * t.wall / per:,.0f} ms (best {1e3 * t.best / per:,.0f})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer rounds, smaller roofline")
+    parser.add_argument("--rounds", type=int, default=None, help="interleaved rounds (default 3)")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per chunk call")
+    parser.add_argument("--out", type=Path, default=None, help="markdown file to (re)write")
+    parser.add_argument("--no-torch", action="store_true", help="skip the PyTorch side-by-side")
+    args = parser.parse_args()
+    rounds = args.rounds or (2 if args.quick else 3)
+    episodes = args.episodes or (1 if args.quick else 2)
+    lines = header()
+    print("\n".join(lines), flush=True)
+
+    config = resolve("spread", "pdgn", "paper")
+    trainer = Trainer(config)
+    env = trainer.env
+    state = filled_state(trainer, list(range(SEEDS)))
+    c = config
+
+    print("compiling …", flush=True)
+    upd = update_programs(trainer, state)
+    upd_ynn = update_programs(trainer, state, YNN_DEFAULT)
+    print(f"update programs compiled ({upd['one'][2]:.0f} s, {upd['many'][2]:.0f} s)", flush=True)
+    chunks = chunk_programs(trainer, state, episodes)
+    print(f"train_chunk compiled ({chunks['one'][2]:.0f} s, {chunks['map'][2]:.0f} s)", flush=True)
+    do_torch = not args.no_torch and torch_available()
+
+    check = None
+    if do_torch:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            check = torch_check(trainer, state, Path(tmp))
+        print(f"torch check: {check}", flush=True)
+    t = {k: Timing([], []) for k in ("u1", "u5", "um", "y1", "y5", "cm", "cv", "seq", "c1")}
+    torch_runs = []
+    states = {"cm": chunks["map"][1], "cv": chunks["vmap"][1]}
+    singles = list(chunks["one"][1])
+    for r in range(rounds):
+        for key, (fn, fargs, _) in (
+            ("u1", upd["one"]),
+            ("u5", upd["many"]),
+            ("um", upd["map"]),
+            ("y1", upd_ynn["one"]),
+            ("y5", upd_ynn["many"]),
+        ):
+            wall, cpu, _ = run_once(fn, *fargs)
+            t[key].walls.append(wall), t[key].cpus.append(cpu)
+        for key, axis in (("cm", "map"), ("cv", "vmap")):
+            states[key], wall, cpu = run_chunk(chunks[axis][0], states[key], c.warmup_episodes)
+            if r > 0:  # the first call of each program pays for first-touch of its buffers
+                t[key].walls.append(wall), t[key].cpus.append(cpu)
+        seq_wall = seq_cpu = 0.0
+        for i in range(SEEDS):
+            singles[i], wall, cpu = run_chunk(chunks["one"][0], singles[i], c.warmup_episodes)
+            seq_wall, seq_cpu = seq_wall + wall, seq_cpu + cpu
+            if i == 0 and r > 0:
+                t["c1"].walls.append(wall), t["c1"].cpus.append(cpu)
+        if r > 0:
+            t["seq"].walls.append(seq_wall), t["seq"].cpus.append(seq_cpu)
+        if do_torch:
+            run = torch_round(steps=5 if args.quick else 10)
+            if run:
+                torch_runs.append(run)
+        print(f"round {r + 1}/{rounds} done, load {os.getloadavg()[0]:.1f}", flush=True)
+    if rounds == 1:  # keep something for the chunk timings
+        for k in ("cm", "cv", "c1", "seq"):
+            t[k] = Timing([float("nan")], [float("nan")])
+    roof = roofline(config, env, rounds, args.quick)
+
+    # derived numbers
+    E = c.epoch
+    rows = c.batch_size * env.num_agents
+    flops_an = analytic_flops(config, env)
+    per_up1, per_up5 = t["u1"].wall / E, t["u5"].wall / E
+    gf1, gf5 = upd["flops1"] / per_up1 / 1e9, upd["flops5"] / per_up5 / 1e9
+    steps_ep = env.max_steps
+    ep1 = episodes / t["c1"].wall
+    ep5 = SEEDS * episodes / t["cm"].wall
+    ep5v = SEEDS * episodes / t["cv"].wall
+    epseq = SEEDS * episodes / t["seq"].wall
+    out = lines + [
+        f"- load average at end: {', '.join(f'{x:.1f}' for x in os.getloadavg())}",
+        f"- config: spread `paper` preset, algo pdgn: S = {c.batch_size} transitions × N = "
+        f"{env.num_agents} agents ({rows} rows), epoch = {E} updates per {steps_ep}-step episode; "
+        f"{rounds} interleaved rounds, medians (best in brackets); cores = CPU time / wall time",
+        "",
+        "### 1. Throughput (training past warm-up; compile apart)",
+        "",
+        "| program | time per call | cores | updates/s | env-steps/s | compile |",
+        "| --- | --- | --- | --- | --- | --- |",
+        f"| update ×{E}, 1 seed | {fmt_time(t['u1'])} | {t['u1'].cores:.2f} | "
+        f"{E / t['u1'].wall:.2f} "
+        f"| – | {upd['one'][2]:.1f} s |",
+        f"| update ×{E}, {SEEDS} seeds vmapped | {fmt_time(t['u5'])} | {t['u5'].cores:.2f} | "
+        f"{SEEDS * E / t['u5'].wall:.2f} | – | {upd['many'][2]:.1f} s |",
+        f"| update ×{E}, {SEEDS} seeds mapped (seed_axis map) | {fmt_time(t['um'])} | "
+        f"{t['um'].cores:.2f} | {SEEDS * E / t['um'].wall:.2f} | – | |",
+        f"| train_chunk {episodes} ep, 1 seed | {fmt_time(t['c1'])} | {t['c1'].cores:.2f} | "
+        f"{ep1 * E:.2f} | {ep1 * steps_ep:.1f} | {chunks['one'][2]:.1f} s |",
+        f"| train_chunk {episodes} ep, {SEEDS} seeds, seed_axis map (default) | "
+        f"{fmt_time(t['cm'])} | {t['cm'].cores:.2f} | {ep5 * E:.2f} | {ep5 * steps_ep:.1f} | "
+        f"{chunks['map'][2]:.1f} s |",
+        f"| train_chunk {episodes} ep, {SEEDS} seeds, seed_axis vmap | {fmt_time(t['cv'])} | "
+        f"{t['cv'].cores:.2f} | {ep5v * E:.2f} | {ep5v * steps_ep:.1f} | "
+        f"{chunks['vmap'][2]:.1f} s |",
+        f"| train_chunk {episodes} ep, 1 seed × {SEEDS} in sequence | {fmt_time(t['seq'])} | "
+        f"{t['seq'].cores:.2f} | {epseq * E:.2f} | {epseq * steps_ep:.1f} | (same as 1 seed) |",
+        "",
+        "### 2. GFLOP/s of the update step against a matmul roofline",
+        "",
+        f"- FLOPs per update, 1 seed: XLA cost analysis {upd['flops1'] / 1e9:.2f} G, analytic "
+        f"(dense matmuls + attention) {flops_an / 1e9:.2f} G "
+        f"(ratio {upd['flops1'] / flops_an:.3f});"
+        f" {SEEDS} seeds: {upd['flops5'] / 1e9:.2f} G ({upd['flops5'] / upd['flops1']:.2f}× one)",
+        f"- roofline: {roof['big_n']}³ f32 matmul {roof['big']:.0f} GFLOP/s; the update's matmul "
+        f"shapes timed alone, FLOP-weighted: {roof['mix_1']:.0f} GFLOP/s (1 seed), "
+        f"{roof['mix_5']:.0f} GFLOP/s (batched over {SEEDS} seeds)",
+        "",
+        "| update step | GFLOP/s | of big matmul | of its shapes' mix |",
+        "| --- | --- | --- | --- |",
+        f"| 1 seed | {gf1:.0f} | {gf1 / roof['big']:.0%} | {gf1 / roof['mix_1']:.0%} |",
+        f"| {SEEDS} seeds vmapped | {gf5:.0f} | {gf5 / roof['big']:.0%} | "
+        f"{gf5 / roof['mix_5']:.0%} |",
+        f"| 1 seed, jaxlib default YNNPACK fusions | "
+        f"{upd['flops1'] / (t['y1'].wall / E) / 1e9:.0f} "
+        f"| {upd['flops1'] / (t['y1'].wall / E) / 1e9 / roof['big']:.0%} | – |",
+        f"| {SEEDS} seeds, jaxlib default YNNPACK fusions | "
+        f"{upd['flops5'] / (t['y5'].wall / E) / 1e9:.0f} | "
+        f"{upd['flops5'] / (t['y5'].wall / E) / 1e9 / roof['big']:.0%} | – |",
+        "",
+        "<details><summary>matmul shapes of one update (M = rows)</summary>",
+        "",
+        f"| form | in → out | uses | GFLOP/s 1 seed | GFLOP/s {SEEDS} seeds batched |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for form, a, b, n, r1, r5 in roof["shapes"]:
+        out.append(f"| {form} | {a} → {b} | {n} | {r1:.0f} | {r5:.0f} |")
+    out += ["", "</details>", "", "### 3. Against PyTorch (same update, CPU, eager)", ""]
+    ratio_torch = None
+    if check:
+        out.append(
+            "- same step? one deterministic update (policy mean) from the same parameters and "
+            f"batch: losses agree to {check['losses']:.1e}, updated kernels to "
+            f"{check['kernels']:.1e} (max relative difference)"
+        )
+    if torch_runs:
+        tw = float(np.median([r["wall_median_s"] for r in torch_runs]))
+        tc = float(np.median([r["cpu_median_s"] for r in torch_runs]))
+        ratio_torch = tw / per_up1
+        out += [
+            f"- torch {torch_runs[0]['torch']}, {torch_runs[0]['threads']} threads: "
+            f"{1e3 * tw:.0f} ms per update (cores {tc / tw:.2f}), FlopCounter "
+            f"{torch_runs[0]['flops'] / 1e9:.2f} GFLOP → {torch_runs[0]['flops'] / tw / 1e9:.0f} "
+            f"GFLOP/s",
+            f"- JAX 1 seed: {1e3 * per_up1:.0f} ms per update → JAX is {ratio_torch:.2f}× "
+            f"PyTorch's speed ({1e3 * t['y1'].wall / E:.0f} ms with the default YNNPACK fusions: "
+            f"{tw / (t['y1'].wall / E):.2f}×)",
+        ]
+    else:
+        out.append(
+            "- skipped: torch is not installed (`make install-torch`)"
+            if not args.no_torch
+            else "- skipped (--no-torch)"
+        )
+    ratio_seeds = t["seq"].wall / t["cm"].wall
+    ratio_vmap = t["seq"].wall / t["cv"].wall
+    out += [
+        "",
+        f"### 4. {SEEDS} vmapped seeds against {SEEDS} sequential runs (same work)",
+        "",
+        f"- train_chunk: {SEEDS} sequential 1-seed calls {fmt_time(t['seq'])}; one {SEEDS}-seed "
+        f"call (seeds vmapped; their updates mapped, the default) {fmt_time(t['cm'])}: "
+        f"{ratio_seeds:.2f}× the throughput of sequential; all vmapped (seed_axis vmap) "
+        f"{fmt_time(t['cv'])}: {ratio_vmap:.2f}×",
+        f"- update step alone: {SEEDS} × 1 seed {1e3 * SEEDS * t['u1'].wall:,.0f} ms; "
+        f"vmapped {1e3 * t['u5'].wall:,.0f} ms ({SEEDS * t['u1'].wall / t['u5'].wall:.2f}×); "
+        f"mapped {1e3 * t['um'].wall:,.0f} ms ({SEEDS * t['u1'].wall / t['um'].wall:.2f}×)",
+        "",
+        "### Targets",
+        "",
+        "| target | reached | |",
+        "| --- | --- | --- |",
+        f"| update ≥ {TARGETS['roofline']:.0%} of the roofline | {gf1 / roof['big']:.0%} of the "
+        f"big matmul, {gf1 / roof['mix_1']:.0%} of its shapes' mix | "
+        f"{'met' if gf1 / roof['mix_1'] >= TARGETS['roofline'] else 'not met'} |",
+        f"| ≥ {TARGETS['torch']:.0f}× the PyTorch loop | "
+        + (
+            f"{ratio_torch:.2f}× | {'met' if ratio_torch >= TARGETS['torch'] else 'not met'} |"
+            if ratio_torch
+            else "– | skipped |"
+        ),
+        f"| {SEEDS} seeds in one program ≥ {TARGETS['seeds']:.1f}× {SEEDS} sequential | "
+        f"{ratio_seeds:.2f}× (seed_axis map), {ratio_vmap:.2f}× (vmap) | "
+        f"{'met' if max(ratio_seeds, ratio_vmap) >= TARGETS['seeds'] else 'not met'} |",
+    ]
+    text = "\n".join(out)
+    print("\n" + text)
+    if args.out:
+        write_doc(args.out, text)
+
+
+def write_doc(path: Path, text: str) -> None:
+    """Replace the generated block of `path` (kept analysis around it), or create the file."""
+    cmd = "make bench-train  # .venv/bin/python benchmarks/bench_train.py --out " + str(path)
+    block = f"{BEGIN}\n\n```\n{cmd}\n```\n\n{text}\n\n{END}"
+    if path.exists() and BEGIN in path.read_text():
+        old = path.read_text()
+        head, rest = old.split(BEGIN, 1)
+        tail = rest.split(END, 1)[1] if END in rest else ""
+        path.write_text(head + block + tail)
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f"# Trainer benchmark (`make bench-train`)\n\n{block}\n")
+
+
+if __name__ == "__main__":
+    main()
