@@ -33,15 +33,15 @@ PAPER = {
 
 PRESETS = {
     "paper": PAPER,
-    # About an hour for 5 seeds of P-DGN, P-DQN and DQN on a 2-core CPU (docs/results.md has the
-    # measured time). Same env, networks, step sizes, γ, τ, λ and heads as the paper; shorter:
+    # About 45 minutes for 5 seeds of P-DGN, P-DQN and DQN on a 2-core CPU (docs/results.md has
+    # the measured time). Same env, networks, step sizes, γ, τ, λ and heads as the paper; shorter:
     "quick": {
         **PAPER,
-        "episodes": 1500,  # paper 5000
-        "warmup_episodes": 200,  # paper 800: the same 16 % of the run collected before learning
+        "episodes": 2500,  # paper 5000
+        "warmup_episodes": 400,  # paper 800: the same 16 % of the run collected before learning
         "batch_size": 128,  # paper 512: a quarter of the update cost
-        "eps_decay": 6.7e-4,  # ε reaches 0.1 at 90 % of the run, as 2e-4 does over 5000
-        "lr_kappa": 3000.0,  # step sizes decay over the same fraction of the (fewer) updates
+        "eps_decay": 4e-4,  # ε reaches 0.1 at 90 % of the run, as 2e-4 does over 5000
+        "lr_kappa": 5000.0,  # half the paper's updates: the step sizes decay over the same share
         "eval_every": 25,
         "chunk_episodes": 25,
         "ckpt_every": 250,
