@@ -107,12 +107,13 @@ class Trainer:
         )
 
     # COLLECT
-    def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool):
+    def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool, record: bool = False):
         """One episode of `max_steps` steps. Steps after a true termination are marked invalid
         (fixed shapes); o′ is the observation the step returned, before any reset.
 
         -> (transitions with leading [T], valid bool[T], episode reward = mean over agents of the
-        undiscounted return)
+        undiscounted return); with `record`, also a dict of the env states before and after each
+        step, `done` and the env's `info` (leading [T]), for rendering.
         """
         env = self.env
         k_reset, k_steps = jax.random.split(key)
@@ -120,12 +121,12 @@ class Trainer:
         neighbors, mask = env.graph(env_state)
 
         def step(carry, k):
-            env_state, obs, neighbors, mask, alive = carry
+            state, obs, neighbors, mask, alive = carry
             k_act, k_env = jax.random.split(k)
             action, action_id = self.agent.act(
-                agent_state, obs, neighbors, mask, env_state, k_act, epsilon, greedy
+                agent_state, obs, neighbors, mask, state, k_act, epsilon, greedy
             )
-            next_obs, env_state, reward, done, info = env.step(k_env, env_state, action)
+            next_obs, env_state, reward, done, info = env.step(k_env, state, action)
             transition = Transition(
                 obs=obs,
                 action=action_id,
@@ -137,12 +138,16 @@ class Trainer:
                 next_obs=next_obs,
                 terminal=info["terminated"],
             )
+            extra = {"state": state, "next_state": env_state, "done": done, "info": info}
             carry = (env_state, next_obs, info["neighbors"], info["neighbor_mask"], alive & ~done)
-            return carry, (transition, alive)
+            return carry, (transition, alive, extra if record else None)
 
         init = (env_state, obs, neighbors, mask, jnp.ones((), bool))
-        _, (traj, valid) = jax.lax.scan(step, init, jax.random.split(k_steps, env.max_steps))
+        keys = jax.random.split(k_steps, env.max_steps)
+        _, (traj, valid, extra) = jax.lax.scan(step, init, keys)
         returns = jnp.sum(traj.reward * valid[:, None], axis=0)
+        if record:
+            return traj, valid, jnp.mean(returns), extra
         return traj, valid, jnp.mean(returns)
 
     def evaluate(self, agent_state, key: jax.Array) -> jax.Array:

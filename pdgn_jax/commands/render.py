@@ -90,44 +90,35 @@ def restore_agent(run_dir: Path, trainer, seeds: list[int], seed: int):
 
 
 def record_rollout(trainer, agent_state, key):
-    """The greedy evaluation episode of `Trainer.rollout` (same keys, same calls), recording every
-    state. -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
-    neighbors/neighbor_mask (the graph acted on), kind, param (clipped, of the chosen kind),
-    reward (mean over agents), done, and the env's fire outcome where it reports one."""
+    """The trainer's greedy evaluation episode (`Trainer.rollout`, no ε), recording every state.
+
+    -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
+    neighbors/neighbor_mask (the graph acted on) and next_*, kind, param (clipped, of the chosen
+    kind), reward (mean over agents), done, and the env's fire outcome where it reports one."""
     import jax
     import jax.numpy as jnp
 
-    env = trainer.env
-    k_reset, k_steps = jax.random.split(key)
-    obs, env_state = env.reset(k_reset)
-    neighbors, mask = env.graph(env_state)
+    traj, _, _, extra = trainer.rollout(agent_state, key, 0.0, True, record=True)
+    from envs_jax import HybridAction
 
-    def step(carry, k):
-        env_state, obs, neighbors, mask = carry
-        k_act, k_env = jax.random.split(k)
-        action, _ = trainer.agent.act(
-            agent_state, obs, neighbors, mask, env_state, k_act, 0.0, True
-        )
-        next_obs, next_state, reward, done, info = env.step(k_env, env_state, action)
-        kind, param = env.clip_action(action)
-        out = {
-            "state": env_state,
-            "next_state": next_state,
-            "neighbors": neighbors,
-            "neighbor_mask": mask,
-            "next_neighbors": info["neighbors"],
-            "next_neighbor_mask": info["neighbor_mask"],
-            "kind": kind,
-            "param": param,
-            "reward": jnp.mean(reward),
-            "done": done,
-        }
-        if "fire_outcome" in info:
-            out["fire_outcome"] = info["fire_outcome"]
-        return (next_state, next_obs, info["neighbors"], info["neighbor_mask"]), out
-
-    init = (env_state, obs, neighbors, mask)
-    _, out = jax.lax.scan(step, init, jax.random.split(k_steps, env.max_steps))
+    kind, param = jax.vmap(lambda k, p: trainer.env.clip_action(HybridAction(kind=k, param=p)))(
+        traj.kind, traj.param
+    )
+    info = extra["info"]
+    out = {
+        "state": extra["state"],
+        "next_state": extra["next_state"],
+        "neighbors": traj.neighbors,
+        "neighbor_mask": traj.neighbor_mask,
+        "next_neighbors": info["neighbors"],
+        "next_neighbor_mask": info["neighbor_mask"],
+        "kind": kind,
+        "param": param,
+        "reward": jnp.mean(traj.reward, axis=-1),
+        "done": extra["done"],
+    }
+    if "fire_outcome" in info:
+        out["fire_outcome"] = info["fire_outcome"]
     return out
 
 
