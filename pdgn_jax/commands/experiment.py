@@ -10,30 +10,21 @@ import argparse
 import json
 from pathlib import Path
 
+from pdgn_jax.commands import add_run_arguments
 from pdgn_jax.errors import UserError
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--env", default="spread", help="environment (default spread)")
     parser.add_argument("--preset", default="paper", help="paper | quick | smoke (default paper)")
-    parser.add_argument("--seeds", type=int, default=5, help="seeds per algorithm (default 5)")
-    parser.add_argument("--first-seed", type=int, default=0)
+    add_run_arguments(parser, "per algorithm")
     parser.add_argument(
         "--algos", nargs="+", metavar="ALGO", help="a subset of the table's algorithms"
-    )
-    parser.add_argument(
-        "--set",
-        nargs="+",
-        action="extend",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config field or an env setting (env.key=value) for every algorithm",
     )
     parser.add_argument(
         "--out", type=Path, help="experiment directory (default runs/<env>-<preset>)"
     )
     parser.add_argument("--no-report", action="store_true", help="train only")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def table_algorithms(env: str) -> tuple[str, ...]:
@@ -50,6 +41,8 @@ def run(args) -> int:
     from pdgn_jax.config import parse_sets, resolve
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
+    if args.seeds < 1:
+        raise UserError(f"--seeds {args.seeds}: need at least one seed")
     algos = args.algos or table_algorithms(args.env)
     train_sets, env_sets = parse_sets(args.set)
     configs = {a: resolve(args.env, a, args.preset, train_sets, env_sets) for a in algos}

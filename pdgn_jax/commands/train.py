@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from pdgn_jax.commands import add_run_arguments
 from pdgn_jax.errors import UserError
 
 
@@ -16,21 +17,11 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--preset", help="paper | quick | smoke (default paper): experiments/<env>.py"
     )
-    parser.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
-    parser.add_argument("--first-seed", type=int, default=0, help="seeds are first..first+n-1")
-    parser.add_argument(
-        "--set",
-        nargs="+",
-        action="extend",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config field (e.g. episodes=200) or an env setting (env.num_agents=3)",
-    )
+    add_run_arguments(parser, "in one program")
     parser.add_argument(
         "--out", type=Path, help="run directory (default runs/<env>-<algo>-<preset>-<time>)"
     )
     parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
