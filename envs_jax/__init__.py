@@ -1,5 +1,6 @@
 """Hybrid-action multi-agent environments in pure JAX (SPEC §3).
 
+Usage:
     import envs_jax
     env = envs_jax.make("spread", num_agents=3)
     obs, state = env.reset(key)
