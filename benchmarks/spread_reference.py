@@ -1,0 +1,74 @@
+"""Reference policies on the modified simple spread, for reading the reward scale of Table 5.
+
+    .venv/bin/python benchmarks/spread_reference.py [--episodes 2000]
+
+Prints the mean ± std episode reward (mean over agents of the undiscounted return, the paper's
+"episode reward") of: standing still (no_action), uniform random hybrid actions, and a hand-written
+controller that pushes every agent towards its nearest landmark (a proportional push on the axis
+with the larger error, velocity-damped). None of them learns; they bracket what a learned policy
+should reach on the paper's config (env defaults).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+
+import envs_jax
+
+
+def nearest_landmark(env, state, gain: float = 3.0) -> envs_jax.HybridAction:
+    n = env.num_agents
+    rows = jnp.arange(n)
+    delta = state.landmark_pos[None] - state.agent_pos[:, None]  # [N, L, 2]
+    target = delta[rows, jnp.argmin(jnp.sum(delta**2, -1), 1)]
+    err = target - 0.5 * state.agent_vel  # brake on the way in
+    axis = jnp.argmax(jnp.abs(err), 1)
+    negative = err[rows, axis] < 0
+    kind = jnp.where(axis == 0, jnp.where(negative, 1, 2), jnp.where(negative, 3, 4))
+    kind = jnp.where(jnp.linalg.norm(err, axis=1) < 0.02, 0, kind).astype(jnp.int32)
+    magnitude = jnp.clip(gain * jnp.abs(err[rows, axis]), 0.0, 1.0)
+    param = jnp.zeros((n, env.num_kinds)).at[rows, kind].set(magnitude)
+    return envs_jax.HybridAction(kind=kind, param=param)
+
+
+def policies(env):
+    still = envs_jax.HybridAction(
+        kind=jnp.zeros(env.num_agents, jnp.int32), param=jnp.zeros((env.num_agents, env.num_kinds))
+    )
+    return {
+        "stand still (no_action)": lambda state, key: still,
+        "uniform random": lambda state, key: env.sample_action(key),
+        "nearest-landmark controller": lambda state, key: nearest_landmark(env, state),
+    }
+
+
+def episode_reward(env, policy, key):
+    _, state = env.reset(key)
+
+    def step(carry, k):
+        state, total = carry
+        _, state, reward, _, _ = env.step(k, state, policy(state, k))
+        return (state, total + reward), None
+
+    init = (state, jnp.zeros(env.num_agents))
+    (_, total), _ = jax.lax.scan(step, init, jax.random.split(key, env.max_steps))
+    return jnp.mean(total)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=2000)
+    args = parser.parse_args()
+    env = envs_jax.make("spread")
+    keys = jax.random.split(jax.random.PRNGKey(0), args.episodes)
+    print(f"spread (paper config), {args.episodes} episodes each")
+    for name, policy in policies(env).items():
+        rewards = jax.jit(jax.vmap(lambda k, p=policy: episode_reward(env, p, k)))(keys)
+        print(f"  {name:28s} {float(rewards.mean()):8.2f} ± {float(rewards.std()):.2f}")
+
+
+if __name__ == "__main__":
+    main()
