@@ -308,9 +308,15 @@ def _cross_checks(algos: list[Algo]) -> list[str]:
 
 
 def build_report(
-    root, *, final_window: int = 1, allow_mixed: bool = False, smooth: int = plots.SMOOTH
+    root,
+    *,
+    final_window: int = 1,
+    allow_mixed: bool = False,
+    smooth: int = plots.SMOOTH,
+    algos: list[str] | None = None,
 ) -> tuple[dict, list]:
-    """The report as a JSON-ready dict, and the learning curves (plots.AlgoCurves) to draw."""
+    """The report as a JSON-ready dict, and the learning curves (plots.AlgoCurves) to draw.
+    `algos` keeps only those algorithms' runs (e.g. the paper table's, leaving out references)."""
     root = Path(root)
     if not root.is_dir():
         raise ReportError(f"{root} is not a directory")
@@ -320,6 +326,11 @@ def build_report(
     if not paths:
         raise ReportError(f"no run directories (folders with a config.json) below {root}")
     runs = [load_run(p) for p in paths]
+    if algos is not None:
+        missing = sorted(set(algos) - {r.algo for r in runs})
+        if missing:
+            raise ReportError(f"no runs of {', '.join(missing)} below {root}")
+        runs = [r for r in runs if r.algo in algos]
     algos, warnings = collect(runs, final_window, allow_mixed)
     if not algos:
         raise ReportError(f"no run below {root} has an evaluation yet: {'; '.join(warnings)}")

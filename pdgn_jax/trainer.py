@@ -102,9 +102,11 @@ class Trainer:
 
     def init(self, seeds: Sequence[int]) -> RunnerState:
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-        return RunnerState(
-            seeds=jax.jit(jax.vmap(self.init_seed))(keys), episode=jnp.zeros((), jnp.int32)
-        )
+        return RunnerState(seeds=self._init_seeds(keys), episode=jnp.zeros((), jnp.int32))
+
+    @partial(jax.jit, static_argnums=0)
+    def _init_seeds(self, keys: jax.Array) -> SeedState:
+        return jax.vmap(self.init_seed)(keys)
 
     # COLLECT
     def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool, record: bool = False):

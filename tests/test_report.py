@@ -266,6 +266,18 @@ def test_cli_end_to_end(tmp_path, capsys):
     assert json.loads((root / "report.json").read_text())["final_window"] == 2
 
 
+def test_algos_selects_the_columns(tmp_path, capsys):
+    root = experiment(tmp_path / "spread-quick")
+    out = tmp_path / "three"
+    assert main(["report", str(root), "--algos", "pdgn", "dqn", "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert [a["algo"] for a in report["algorithms"]] == ["pdgn", "dqn"]
+    assert report["kruskal_wallis"]["df"] == 1
+    capsys.readouterr()
+    assert main(["report", str(root), "--algos", "ppo"]) == 2
+    assert "no runs of ppo below" in capsys.readouterr().err
+
+
 def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err

@@ -39,18 +39,16 @@ def test_same_config_and_seed_give_bitwise_identical_metrics(smoke):
 
 def test_seeds_in_one_program_are_independent(smoke):
     trainer = Trainer(smoke)
-    state = trainer.init([0, 1, 2])
-    for leaf in jax.tree.leaves(state.seeds.agent.actor):
-        assert not np.array_equal(leaf[0], leaf[1]) or np.all(leaf == 0)  # biases start at 0
+    state = trainer.init([0, 1])
     kernels = [x for x in jax.tree.leaves(state.seeds.agent.actor) if x.ndim == 3]
-    assert all(not np.array_equal(k[0], k[1]) for k in kernels)
+    assert kernels and all(not np.array_equal(k[0], k[1]) for k in kernels)
     state, metrics = trainer.train_chunk(state, 3)
     rewards = np.asarray(metrics["train_reward"])
-    assert len({tuple(rewards[:, s]) for s in range(3)}) == 3  # different envs and exploration
+    assert not np.array_equal(rewards[:, 0], rewards[:, 1])  # other envs and exploration
     # a seed's numbers do not depend on which other seeds share the program
-    alone = Trainer(smoke)
-    solo_state, solo = alone.train_chunk(alone.init([1]), 3)
-    np.testing.assert_allclose(solo["train_reward"][:, 0], rewards[:, 1], rtol=1e-5)
+    _, other = trainer.train_chunk(trainer.init([1, 2]), 3)
+    np.testing.assert_allclose(other["train_reward"][:, 0], rewards[:, 1], rtol=1e-5)
+    assert not np.array_equal(other["train_reward"][:, 1], rewards[:, 1])
 
 
 def test_resumed_run_ends_exactly_like_an_uninterrupted_one(smoke, tmp_path):
@@ -75,15 +73,16 @@ def test_resumed_run_ends_exactly_like_an_uninterrupted_one(smoke, tmp_path):
 
 
 def test_make_train_is_one_pure_function_of_a_key(smoke):
-    train = make_train(None or Trainer(smoke).env, smoke)
-    seed_state, metrics = jax.jit(jax.vmap(train))(jnp.stack([jax.random.PRNGKey(0)] * 2))
+    train = make_train(Trainer(smoke).env, smoke)
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    _, metrics = jax.jit(jax.vmap(train))(keys)
     assert metrics["train_reward"].shape == (2, smoke.episodes)
-    np.testing.assert_array_equal(metrics["train_reward"][0], metrics["train_reward"][1])
-    # it computes the same schedule as the chunked trainer
+    # the same schedule as the chunked trainer for seeds 0 and 1
     trainer = Trainer(smoke)
-    state = trainer.init([0])
-    _, chunk = trainer.train_chunk(state, smoke.episodes)
-    np.testing.assert_allclose(metrics["train_reward"][0], chunk["train_reward"][:, 0], rtol=1e-5)
+    state, first = trainer.train_chunk(trainer.init([0, 1]), 3)
+    _, second = trainer.train_chunk(state, 3)
+    chunked = np.concatenate([first["train_reward"], second["train_reward"]]).T
+    np.testing.assert_allclose(metrics["train_reward"], chunked, rtol=1e-5)
 
 
 def greedy_actions(trainer, state, seeds, draws=5):

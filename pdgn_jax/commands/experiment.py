@@ -6,7 +6,6 @@ finished runs and resumes the unfinished ones, so an experiment survives interru
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -70,9 +69,7 @@ def run(args) -> int:
             return 130
     if args.no_report:
         return 0
-    return report.run(
-        argparse.Namespace(dir=str(out), final_window=1, out=None, allow_mixed=False, smooth=50)
-    )
+    return report.make_report(out)
 
 
 def _summary(run_dir: Path) -> dict:

@@ -24,6 +24,9 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument("--out", metavar="OUTDIR", help="write the report here (default: DIR)")
     parser.add_argument(
+        "--algos", nargs="+", metavar="ALGO", help="report only these algorithms (default: all)"
+    )
+    parser.add_argument(
         "--allow-mixed", action="store_true", help="report runs of different envs together"
     )
     parser.add_argument(
@@ -36,17 +39,24 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    return make_report(
+        args.dir,
+        out=args.out,
+        final_window=args.final_window,
+        allow_mixed=args.allow_mixed,
+        smooth=args.smooth,
+        algos=args.algos,
+    )
+
+
+def make_report(directory, out=None, algos=None, **options) -> int:
+    """Build the report of the runs below `directory`, write it, print the KW sentence."""
     from pdgn_jax import report as rep
-    from pdgn_jax.cli import UserError
+    from pdgn_jax.errors import UserError
 
     try:
-        report, curves = rep.build_report(
-            args.dir,
-            final_window=args.final_window,
-            allow_mixed=args.allow_mixed,
-            smooth=args.smooth,
-        )
-        paths = write_outputs(report, curves, Path(args.out or args.dir))
+        report, curves = rep.build_report(directory, algos=algos, **options)
+        paths = write_outputs(report, curves, Path(out or directory))
     except rep.ReportError as e:
         raise UserError(str(e)) from None
     for w in report["warnings"]:
