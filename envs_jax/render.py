@@ -357,7 +357,8 @@ def _clear(canvas: Canvas):
 
 
 def _title(canvas: Canvas, episode: Episode, line: str) -> None:
-    canvas.map.set_title(f"{episode.label}\n{line}" if episode.label else line, fontsize=9.5)
+    # a figure title, centred over map and side panel: a long run label fits the figure's width
+    canvas.fig.suptitle(f"{episode.label}\n{line}" if episode.label else line, fontsize=9.5)
 
 
 def _legend(canvas: Canvas, handles, title: str) -> None:

@@ -185,7 +185,7 @@ def test_spread_drawing_is_to_scale_with_graph_and_collisions():
     links = [c for c in canvas.map.collections if isinstance(c, LineCollection)]
     segs = [s for c in links for s in c.get_segments() if np.allclose(s, [[0, 0], [0.08, 0]])]
     assert len(segs) == 1  # the mutual link drawn once
-    assert "step 1/1 · episode reward -1.25" in canvas.map.get_title()
+    assert "step 1/1 · episode reward -1.25" in canvas.fig.get_suptitle()
     assert canvas.map.get_xlim() == canvas.map.get_ylim()
 
 
@@ -244,7 +244,7 @@ def test_engagement_drawing_shows_fire_targets_and_legend():
     legend = [t.get_text() for t in canvas.side.get_legend().get_texts()]
     assert "T0: HP 2/3, agents 3/1" in legend and "T1: destroyed" in legend
     assert "type 2: may engage T0" in legend
-    title = canvas.map.get_title()
+    title = canvas.fig.get_suptitle()
     assert "step 0/1 · t = 0.00 s · targets alive 1/2 · rally (CPPC-GS)" in title
     side = " ".join(t.get_text() for t in canvas.side.texts)
     assert "hit: 1" in side and "miss: 0" in side

@@ -222,7 +222,8 @@ def markdown(report: dict) -> str:
         "Figure 1. Learning curves. Solid lines: mean over seeds; shaded: minimum to maximum over "
         "seeds (as in the paper's Figures 6 and 9). Left: training episodes (ε-greedy), each seed "
         f"smoothed by a trailing moving average over {fig['smooth_window']} episodes before the "
-        "band. Right: test evaluations (greedy, no ε), not smoothed.",
+        "band. Right: test evaluations (greedy, no ε), not smoothed. Fixed policies (Random, "
+        "OS-scripted) are never trained, so they appear in the right panel only.",
         "",
     ]
     return "\n".join(lines + _runs_section(report))
