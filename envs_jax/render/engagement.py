@@ -40,6 +40,8 @@ def draw_engagement(canvas: Canvas, episode: Episode, t: int) -> None:
     pad = 0.02 * size
     ax.set_xlim(-pad, size + pad)
     ax.set_ylim(-pad, size + pad)
+    ax.set_xlabel("x (m)", fontsize=8)
+    ax.set_ylabel("y (m)", fontsize=8)
     ax.add_patch(rect(0, 0, size, size, edgecolor="black", lw=1.2, fill=False))
     for centre, radius in zip(s["obstacle_pos"], s["obstacle_radius"]):
         ax.add_patch(Circle(centre, radius, color="0.6", alpha=0.85, lw=0, zorder=1))

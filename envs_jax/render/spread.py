@@ -36,6 +36,8 @@ def draw_spread(canvas: Canvas, episode: Episode, t: int) -> None:
     reach = max(c.spawn_range, float(np.max(np.abs(everything)))) + 2 * c.landmark_size
     ax.set_xlim(-reach, reach)  # fixed over the episode
     ax.set_ylim(-reach, reach)
+    ax.set_xlabel("x (MPE world units)", fontsize=8)
+    ax.set_ylabel("y", fontsize=8)
     ax.grid(alpha=0.25)
     r = c.spawn_range
     ax.add_patch(rect(-r, -r, 2 * r, 2 * r, edgecolor="0.7", lw=0.8, ls=":", fill=False))
