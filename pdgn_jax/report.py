@@ -455,7 +455,25 @@ def _paper(algos: list[Algo]) -> dict | None:
     if paper is None:
         return None
     results = {display_name(k): v for k, v in paper["results"].items()}
-    return {**paper, "results": results, "source": "P-DGN, Biomimetics 2026, 11(4), 232"}
+    overrides = {json.dumps(r.config.get("env_overrides") or {}) for a in algos for r in a.runs}
+    env_differs = sorted(overrides - {json.dumps(_paper_env_overrides(algos[0].runs[0]))})
+    return {
+        **paper,
+        "results": results,
+        "source": "P-DGN, Biomimetics 2026, 11(4), 232",
+        "env_differs": [json.loads(o) for o in env_differs],  # our env settings unlike the paper's
+    }
+
+
+def _paper_env_overrides(run) -> dict:
+    """The env overrides of the env's `paper` preset (experiments/<env>.py), {} if it has none."""
+    import importlib
+
+    try:
+        module = importlib.import_module(f"experiments.{run.config['env']}")
+        return dict(module.PRESETS["paper"].get("env_overrides") or {})
+    except (ModuleNotFoundError, AttributeError, KeyError):
+        return {}
 
 
 def _colour(algo: str, algos: list[Algo]) -> int:

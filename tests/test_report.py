@@ -282,3 +282,20 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("pdgn: error: ") and err.count("\n") == 1
+
+
+def test_paper_table_flags_another_env(tmp_path):
+    """Beside the paper's table, runs on an overridden env get a caveat; the paper's env none."""
+    same = experiment(tmp_path / "same")
+    assert report.build_report(same)[0]["paper"]["env_differs"] == []
+    other = tmp_path / "other"
+    for algo, finals in (("pdgn", PDGN), ("dqn", DQN)):
+        write_run(other / algo, algo, finals, env_overrides={"num_agents": 4})
+    rep, _ = report.build_report(other)
+    assert rep["paper"]["env_differs"] == [{"num_agents": 4}]
+    assert main(["report", str(other)]) == 0
+    md = (other / "report.md").read_text()
+    assert "**Not the paper's environment:** these runs override the env (num_agents=4)" in md
+    assert "Not the paper's environment" not in (
+        main(["report", str(same)]) or (same / "report.md").read_text()
+    )

@@ -248,7 +248,20 @@ def _paper_section(report: dict, names: list[str]) -> list[str]:
         f"algorithm; ours: preset {', '.join(report['presets'])}, {_episodes(report)} episodes. "
         "Algorithms the paper's table "
         "lacks appear in Table 1 only.",
+        *_env_caveat(paper),
         "",
+    ]
+
+
+def _env_caveat(paper: dict) -> list[str]:
+    if not paper.get("env_differs"):
+        return []
+    settings = "; ".join(
+        ", ".join(f"{k}={v}" for k, v in overrides.items()) for overrides in paper["env_differs"]
+    )
+    return [
+        f"**Not the paper's environment:** these runs override the env ({settings}), so their "
+        "rewards are on another scale than the paper's; compare the ordering, not the magnitudes."
     ]
 
 
