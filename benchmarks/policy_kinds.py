@@ -5,9 +5,10 @@
 For every learning run under the experiment directory and every seed, restores the latest
 checkpoint's agent and plays `--episodes` greedy evaluation episodes (the trainer's own
 evaluation rollout: greedy kind, mean parameters, no ε; keys PRNGKey(0 … episodes−1)). Prints
-the episode reward (mean over agents, mean over episodes), the share of agent-steps spent in each
-kind, and the mean clipped parameter of the most used kind. A policy that uses one kind for
-almost every step has collapsed to a constant action; docs/results.md reads the spread runs so.
+the episode reward (mean over agents, mean over episodes), the share of episodes that ended
+before the time limit (engagement: every target destroyed), the share of agent-steps (those
+before a termination) spent in each kind, and the mean clipped parameter of the most used
+kind. Rewards count only the steps before a termination, as in `Trainer.rollout`.
 """
 
 from __future__ import annotations
@@ -32,20 +33,25 @@ def describe(run_dir: Path, episodes: int) -> list[str]:
     @jax.jit
     def play(agent, keys):
         rec = jax.vmap(lambda k: record_rollout(trainer, agent, k))(keys)
-        return rec["kind"], rec["param"], jnp.sum(rec["reward"], axis=1)
+        # as in Trainer.rollout: the steps after a true termination are neither acted nor rewarded
+        done_before = jnp.cumsum(rec["done"], axis=1) - rec["done"]
+        valid = done_before == 0  # [episodes, T]
+        return rec["kind"], rec["param"], jnp.sum(rec["reward"] * valid, axis=1), valid
 
     lines = []
     for seed in seeds:
         agent, ckpt = restore_agent(run_dir, trainer, seeds, seed)
         keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(episodes))
-        kind, param, reward = jax.device_get(play(agent, keys))
-        kind = np.asarray(kind).ravel()
+        kind, param, reward, valid = jax.device_get(play(agent, keys))
+        steps = np.broadcast_to(np.asarray(valid)[..., None], kind.shape)  # per agent-step
+        kind, param = np.asarray(kind)[steps], np.asarray(param)[steps]
         share = np.bincount(kind, minlength=len(names)) / kind.size
         top = int(np.argmax(share))
         top_param = _param_of(param, kind, top)
         shares = ", ".join(f"{n} {s:.0%}" for n, s in zip(names, share) if s >= 0.005)
         lines.append(
-            f"| {config.algo} | {seed} | {ckpt} | {np.mean(reward):.2f} | {shares} | "
+            f"| {config.algo} | {seed} | {ckpt} | {np.mean(reward):.2f} | "
+            f"{np.mean(~np.asarray(valid)[:, -1]):.0%} | {shares} | "
             f"{names[top]}: {top_param:.2f} |"
         )
     return lines
@@ -53,7 +59,7 @@ def describe(run_dir: Path, episodes: int) -> list[str]:
 
 def _param_of(param: np.ndarray, kind: np.ndarray, k: int) -> float:
     """Mean clipped parameter over the agent-steps that chose kind k (param: the chosen kind's)."""
-    return float(np.mean(param.ravel()[kind == k])) if np.any(kind == k) else float("nan")
+    return float(np.mean(param[kind == k])) if np.any(kind == k) else float("nan")
 
 
 def main() -> None:
@@ -64,10 +70,10 @@ def main() -> None:
     runs = sorted(p.parent for p in args.experiment.glob("*/config.json"))
     print(f"greedy policies of {args.experiment}, {args.episodes} evaluation episodes per seed\n")
     print(
-        "| algo | seed | checkpoint | episode reward | kind shares (agent-steps) | top kind: "
-        "mean param |"
+        "| algo | seed | checkpoint | episode reward | ended early | kind shares (agent-steps) "
+        "| top kind: mean param |"
     )
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for run_dir in runs:
         config, _ = load_run_config(run_dir)
         if config.learns:
