@@ -382,6 +382,7 @@ def _algo_entry(a: Algo, root: Path) -> dict:
                 "seeds": r.seeds,
                 "preset": r.config.get("preset"),
                 "episodes": r.config.get("episodes"),
+                "changed": preset_changes(r),
                 "status": (r.summary or {}).get("status", "no summary.json"),
                 "incomplete": incomplete_reasons(r),
             }
@@ -465,15 +466,43 @@ def _paper(algos: list[Algo]) -> dict | None:
     }
 
 
-def _paper_env_overrides(run) -> dict:
-    """The env overrides of the env's `paper` preset (experiments/<env>.py), {} if it has none."""
+def _preset(env: str, preset: str) -> dict | None:
+    """The preset dict of experiments/<env>.py (plain data, no JAX), None if there is none."""
     import importlib
 
     try:
-        module = importlib.import_module(f"experiments.{run.config['env']}")
-        return dict(module.PRESETS["paper"].get("env_overrides") or {})
-    except (ModuleNotFoundError, AttributeError, KeyError):
+        return dict(importlib.import_module(f"experiments.{env}").PRESETS[preset])
+    except (ModuleNotFoundError, AttributeError, KeyError, TypeError):
+        return None
+
+
+def _paper_env_overrides(run) -> dict:
+    """The env overrides of the env's `paper` preset (experiments/<env>.py), {} if it has none."""
+    paper = _preset(run.config["env"], "paper") or {}
+    return dict(paper.get("env_overrides") or {})
+
+
+def _same(a, b) -> bool:
+    """Equal as JSON (a preset's tuples are a config.json's lists)."""
+    return json.loads(json.dumps(a)) == json.loads(json.dumps(b))
+
+
+def preset_changes(run) -> dict:
+    """The settings of a run's config.json that differ from its preset in experiments/<env>.py
+    (e.g. `--set lr_critic=1e-3`), as {key: value}; env settings as "env.<key>"."""
+    preset = _preset(run.config.get("env"), run.config.get("preset"))
+    if preset is None:
         return {}
+    changes = {
+        k: run.config[k]
+        for k, v in preset.items()
+        if k != "env_overrides" and k in run.config and not _same(run.config[k], v)
+    }
+    ours, theirs = run.config.get("env_overrides") or {}, preset.get("env_overrides") or {}
+    for k in sorted(set(ours) | set(theirs)):
+        if not _same(ours.get(k), theirs.get(k)):
+            changes[f"env.{k}"] = ours.get(k)
+    return changes
 
 
 def _colour(algo: str, algos: list[Algo]) -> int:

@@ -23,10 +23,10 @@ PDQN = [-4.0, -5.5, -6.0, -7.0, -6.5]
 DQN = [-9.0, -8.0, -12.0, -10.0, -11.0]
 
 
-def experiment(root: Path) -> Path:
-    write_run(root / "pdgn", "pdgn", PDGN)
-    write_run(root / "pdqn", "pdqn", PDQN)
-    write_run(root / "dqn", "dqn", DQN)
+def experiment(root: Path, **kwargs) -> Path:
+    write_run(root / "pdgn", "pdgn", PDGN, **kwargs)
+    write_run(root / "pdqn", "pdqn", PDQN, **kwargs)
+    write_run(root / "dqn", "dqn", DQN, **kwargs)
     return root
 
 
@@ -299,3 +299,26 @@ def test_paper_table_flags_another_env(tmp_path):
     assert "Not the paper's environment" not in (
         main(["report", str(same)]) or (same / "report.md").read_text()
     )
+
+
+def test_settings_changed_from_the_preset_are_named(tmp_path):
+    """A run trained with --set (here lr_critic, env.num_agents) says so in the report's title,
+    the figure's title and the runs table; the preset's own values are not listed."""
+    root = tmp_path / "ablation"
+    changed = {"lr_critic": 1e-3, "gamma": 0.9}  # gamma 0.9 is the quick preset's own value
+    for algo, finals in (("pdgn", PDGN), ("dqn", DQN)):
+        write_run(root / algo, algo, finals, extra_config=changed, env_overrides={"num_agents": 4})
+    rep, _ = report.build_report(root)
+    # the synthetic runs are also shorter than the preset (20 episodes, evaluation every 5)
+    expected = {"episodes": 20, "lr_critic": 1e-3, "eval_every": 5, "env.num_agents": 4}
+    assert [r["changed"] for a in rep["algorithms"] for r in a["runs"]] == [expected] * 2
+    assert main(["report", str(root)]) == 0
+    md = (root / "report.md").read_text()
+    settings = "episodes=20, lr_critic=0.001, eval_every=5, env.num_agents=4"
+    assert md.startswith(f"# Report: spread (quick, {settings})\n")
+    assert f"| P-DGN | pdgn | 0, 1, 2, 3, 4 | quick | {settings} |" in md
+    svg = (root / "figures/learning_curves.svg").read_text()
+    assert "lr_critic=0.001" in svg
+    plain = experiment(tmp_path / "plain", episodes=2500, eval_every=25)
+    assert main(["report", str(plain)]) == 0
+    assert (plain / "report.md").read_text().startswith("# Report: spread (quick)\n")

@@ -145,7 +145,15 @@ def final_definition(report: dict) -> str:
 
 
 def title(report: dict) -> str:
-    return f"Learning curves — {', '.join(report['env'])} ({', '.join(report['presets'])})"
+    return f"Learning curves — {setting(report)}"
+
+
+def setting(report: dict) -> str:
+    """ "spread (quick)", plus the settings every run changed from its preset, if any."""
+    changes = {json.dumps(r["changed"]) for a in report["algorithms"] for r in a["runs"]}
+    shared = json.loads(changes.pop()) if len(changes) == 1 else {}
+    extra = "".join(f", {k}={v}" for k, v in shared.items())
+    return f"{', '.join(report['env'])} ({', '.join(report['presets'])}{extra})"
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -164,7 +172,7 @@ def markdown(report: dict) -> str:
     values = report["table"]["values"]
     names = list(values)
     alpha = report["alpha"]
-    lines = [f"# Report: {', '.join(report['env'])} ({', '.join(report['presets'])})", ""]
+    lines = [f"# Report: {setting(report)}", ""]
     if report["warnings"]:
         lines += ["## Warnings (read before the numbers)", ""]
         lines += [f"- {w}" for w in report["warnings"]] + [""]
@@ -301,12 +309,10 @@ def _runs_section(report: dict) -> list[str]:
         for r in a["runs"]:
             seeds = ", ".join(str(s) for s in r["seeds"])
             problems = "; ".join(r["incomplete"]) or "complete"
+            changed = ", ".join(f"{k}={v}" for k, v in r["changed"].items()) or "–"
             rows.append(
-                [a["name"], r["path"], seeds, str(r["preset"]), str(r["episodes"]), problems]
+                [a["name"], r["path"], seeds, str(r["preset"]), changed, str(r["episodes"])]
+                + [problems]
             )
-    return [
-        "## Runs",
-        "",
-        *_md_table(["algorithm", "run", "seeds", "preset", "episodes", "state"], rows),
-        "",
-    ]
+    header = ["algorithm", "run", "seeds", "preset", "changed from the preset", "episodes"]
+    return ["## Runs", "", *_md_table([*header, "state"], rows), ""]
