@@ -1,6 +1,6 @@
 """What the trained greedy policies of an experiment do: kind shares and parameters per seed.
 
-    .venv/bin/python benchmarks/policy_kinds.py runs/spread-quick [--episodes 20]
+    .venv/bin/python benchmarks/policy_kinds.py runs/spread-quick [--episodes 100]
 
 For every learning run under the experiment directory and every seed, restores the latest
 checkpoint's agent and plays `--episodes` greedy evaluation episodes (the trainer's own
@@ -65,7 +65,7 @@ def _param_of(param: np.ndarray, kind: np.ndarray, k: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("experiment", type=Path, help="an experiment directory (pdgn experiment)")
-    parser.add_argument("--episodes", type=int, default=20, help="greedy episodes per seed")
+    parser.add_argument("--episodes", type=int, default=100, help="greedy episodes per seed")
     args = parser.parse_args()
     runs = sorted(p.parent for p in args.experiment.glob("*/config.json"))
     print(f"greedy policies of {args.experiment}, {args.episodes} evaluation episodes per seed\n")

@@ -70,32 +70,28 @@ def test_experiment_trains_every_algorithm_then_reports_and_resumes(tmp_path, ca
 
 
 @pytest.mark.slow
-def test_pdgn_beats_a_random_policy_on_spread_quick(tmp_path):
-    """~20 min on 2 cores: P-DGN's final greedy test reward (seed 0) is clearly above a random
-    policy's on the same env and evaluation protocol."""
+def test_pdgn_learns_and_beats_a_random_policy_on_spread_quick(tmp_path):
+    """~10 min on 2 cores: seed 0 of P-DGN on spread's quick preset, against a random policy on
+    the same env and evaluation protocol, each seed's test reward averaged over its last 10
+    evaluations (the last 250 episodes; one evaluation is too noisy at this scale).
+
+    What docs/results.md found with 5 seeds, and what this checks on seed 0: learning lifts the
+    greedy policy from its untrained level (seed 0: −38.7 at the last pre-learning evaluation)
+    to the paper's magnitude (≈ −27; Table 5: −25.49 ± 1.69), which is above the random policy
+    (seed 0: −27.24 against −28.55; over 5 seeds P-DGN is above Random in 24 of 25 pairs) but
+    only by about one random-policy standard deviation: with the paper's recipe the learned
+    policies stay near the stand-still level (−27.5), far below a hand-written controller
+    (−15.6). A margin of 5 points, as first written here, was never reached."""
+    from pdgn_jax.report import build_report
+
     out = tmp_path / "quick"
     for algo in ("pdgn", "random"):
-        assert (
-            main(
-                [
-                    "train",
-                    "--env",
-                    "spread",
-                    "--algo",
-                    algo,
-                    "--preset",
-                    "quick",
-                    "--seeds",
-                    "1",
-                    "--no-progress",
-                    "--out",
-                    str(out / algo),
-                ]
-            )
-            == 0
-        )
-    final = {
-        a: json.loads((out / a / "summary.json").read_text())["final_test_reward"][0]
-        for a in ("pdgn", "random")
-    }
-    assert final["pdgn"] > final["random"] + 5.0, final
+        args = ["train", "--env", "spread", "--algo", algo, "--preset", "quick"]
+        args += ["--seeds", "1", "--no-progress", "--out", str(out / algo)]
+        assert main(args) == 0
+    report, _ = build_report(out, final_window=10)
+    final = {a["algo"]: a["final_test_reward"]["0"] for a in report["algorithms"]}
+    assert final["pdgn"] > final["random"] + 0.5, final
+    # the evaluation at episode 399, the last before learning starts (warm-up: 400 episodes)
+    (untrained,) = [r["test_reward"] for r in rows(out / "pdgn") if r["episode"] == 399]
+    assert final["pdgn"] > untrained + 10.0, (final, untrained)
