@@ -71,7 +71,7 @@ def test_experiment_trains_every_algorithm_then_reports_and_resumes(tmp_path, ca
 
 @pytest.mark.slow
 def test_pdgn_learns_and_beats_a_random_policy_on_spread_quick(tmp_path):
-    """~10 min on 2 cores: seed 0 of P-DGN on spread's quick preset, against a random policy on
+    """~5 min on 2 cores: seed 0 of P-DGN on spread's quick preset, against a random policy on
     the same env and evaluation protocol, each seed's test reward averaged over its last 10
     evaluations (the last 250 episodes; one evaluation is too noisy at this scale).
 
