@@ -61,8 +61,8 @@ lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# Env throughput (spread; engagement's bench_engagement.py runs after it once it exists) with
-# JaxMARL's ratio when `make install-peers` has run, and mpe2's; report in docs/benchmarks.
+# Env throughput: spread (with JaxMARL's ratio when `make install-peers` has run, and mpe2's),
+# then engagement; both reports in docs/benchmarks.
 PEERS_VENV  ?= .venv-peers
 PEERS_PY    := $(PEERS_VENV)/bin/python
 PEERS_STAMP := $(PEERS_VENV)/.installed
@@ -70,7 +70,7 @@ BENCH_ENV_ARGS ?= --out docs/benchmarks/bench_env.md
 
 bench-env: install
 	$(PY) benchmarks/bench_env.py --peers-python $(PEERS_PY) $(BENCH_ENV_ARGS)
-	@if [ -f benchmarks/bench_engagement.py ]; then $(PY) benchmarks/bench_engagement.py; fi
+	$(PY) benchmarks/bench_engagement.py --out docs/benchmarks/bench_engagement.md
 
 # JaxMARL for bench-env, in its own venv (its pins are its own); never needed by `make test`.
 $(PEERS_STAMP): benchmarks/peers/requirements.txt
