@@ -160,19 +160,19 @@ def parse_sets(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     return train, env
 
 
-def load_preset(env: str, preset: str) -> dict[str, Any]:
-    """The preset's overrides from `experiments/<env>.py` (PRESETS[preset]).
+def load_preset(env: str, preset: str, algo: str) -> dict[str, Any]:
+    """The settings of `experiments/<env>.py` for `algo` under `preset` (its PRESETS entry with
+    the per-algorithm `algo_overrides` applied), including `env_overrides` as a dict."""
+    from experiments import preset_settings
 
-    Returns the train overrides including `env_overrides` as a dict.
-    """
     try:
         module = importlib.import_module(f"experiments.{env}")
     except ModuleNotFoundError:
         raise ConfigError(f"env {env!r} has no experiments/{env}.py with presets") from None
-    presets = module.PRESETS
-    if preset not in presets:
-        raise ConfigError(f"unknown preset {preset!r} for {env}; valid: {', '.join(presets)}")
-    return dict(presets[preset])
+    if preset not in module.PRESETS:
+        valid = ", ".join(module.PRESETS)
+        raise ConfigError(f"unknown preset {preset!r} for {env}; valid: {valid}")
+    return preset_settings(env, preset, algo)
 
 
 def resolve(
@@ -195,9 +195,8 @@ def resolve(
     for key in ("env", "algo", "preset", "env_overrides"):
         if key in train_overrides:
             raise ConfigError(f"set {key} with its own option, not --set")
-    base = load_preset(env, preset)
+    base = load_preset(env, preset, algo)
     merged_env = dict(base.pop("env_overrides", {}))
-    base.update(base.pop("algo_overrides", {}).get(algo, {}))
     base.update(train_overrides)
     merged_env.update(env_overrides or {})
     envs_jax.make(env, **merged_env)  # validates the env overrides

@@ -466,20 +466,19 @@ def _paper(algos: list[Algo]) -> dict | None:
     }
 
 
-def _preset(env: str, preset: str) -> dict | None:
-    """The preset dict of experiments/<env>.py (plain data, no JAX), None if there is none."""
-    import importlib
+def _preset(run, preset: str) -> dict | None:
+    """What experiments/<env>.py sets for the run's algo under `preset`, None if nothing."""
+    from experiments import preset_settings
 
     try:
-        return dict(importlib.import_module(f"experiments.{env}").PRESETS[preset])
+        return preset_settings(run.config["env"], preset, run.config["algo"])
     except (ModuleNotFoundError, AttributeError, KeyError, TypeError):
         return None
 
 
 def _paper_env_overrides(run) -> dict:
     """The env overrides of the env's `paper` preset (experiments/<env>.py), {} if it has none."""
-    paper = _preset(run.config["env"], "paper") or {}
-    return dict(paper.get("env_overrides") or {})
+    return dict((_preset(run, "paper") or {}).get("env_overrides") or {})
 
 
 def _same(a, b) -> bool:
@@ -488,9 +487,10 @@ def _same(a, b) -> bool:
 
 
 def preset_changes(run) -> dict:
-    """The settings of a run's config.json that differ from its preset in experiments/<env>.py
-    (e.g. `--set lr_critic=1e-3`), as {key: value}; env settings as "env.<key>"."""
-    preset = _preset(run.config.get("env"), run.config.get("preset"))
+    """The settings of a run's config.json that differ from what its preset in
+    experiments/<env>.py sets for its algo (e.g. `--set lr_critic=1e-3`), as {key: value}; env
+    settings as "env.<key>"."""
+    preset = _preset(run, run.config.get("preset"))
     if preset is None:
         return {}
     changes = {

@@ -322,3 +322,19 @@ def test_settings_changed_from_the_preset_are_named(tmp_path):
     plain = experiment(tmp_path / "plain", episodes=2500, eval_every=25)
     assert main(["report", str(plain)]) == 0
     assert (plain / "report.md").read_text().startswith("# Report: spread (quick)\n")
+
+
+def test_preset_changes_count_the_presets_per_algorithm_settings(tmp_path, monkeypatch):
+    """A setting the preset gives one algorithm (`algo_overrides`, as config.resolve applies it)
+    is that algorithm's preset, not a change; the same value on another algorithm is one."""
+    import experiments.spread
+
+    quick = {**experiments.spread.PRESETS["quick"], "algo_overrides": {"dqn": {"lr_critic": 1e-3}}}
+    monkeypatch.setitem(experiments.spread.PRESETS, "quick", quick)
+    root = tmp_path / "exp"
+    shape = {"episodes": quick["episodes"], "eval_every": quick["eval_every"]}
+    for algo, finals in (("pdgn", PDGN), ("dqn", DQN)):
+        write_run(root / algo, algo, finals, extra_config={"lr_critic": 1e-3}, **shape)
+    rep, _ = report.build_report(root)
+    changed = {a["algo"]: a["runs"][0]["changed"] for a in rep["algorithms"]}
+    assert changed == {"pdgn": {"lr_critic": 1e-3}, "dqn": {}}
