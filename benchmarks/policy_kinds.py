@@ -8,7 +8,7 @@ evaluation rollout: greedy kind, mean parameters, no ε; keys PRNGKey(0 … epis
 the episode reward (mean over agents, mean over episodes), the share of episodes that ended
 before the time limit (engagement: every target destroyed), the share of agent-steps (those
 before a termination) spent in each kind, and the mean clipped parameter of the most used
-kind. Rewards count only the steps before a termination, as in `Trainer.rollout`.
+kind. Rewards and shares count only the steps before a termination (`Trainer.rollout`'s).
 """
 
 from __future__ import annotations
@@ -33,10 +33,7 @@ def describe(run_dir: Path, episodes: int) -> list[str]:
     @jax.jit
     def play(agent, keys):
         rec = jax.vmap(lambda k: record_rollout(trainer, agent, k))(keys)
-        # as in Trainer.rollout: the steps after a true termination are neither acted nor rewarded
-        done_before = jnp.cumsum(rec["done"], axis=1) - rec["done"]
-        valid = done_before == 0  # [episodes, T]
-        return rec["kind"], rec["param"], jnp.sum(rec["reward"] * valid, axis=1), valid
+        return rec["kind"], rec["param"], rec["episode_reward"], rec["valid"]  # valid [E, T]
 
     lines = []
     for seed in seeds:

@@ -94,11 +94,13 @@ def record_rollout(trainer, agent_state, key):
 
     -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
     neighbors/neighbor_mask (the graph acted on) and next_*, kind, param (clipped, of the chosen
-    kind), reward (mean over agents), done, and the env's fire outcome where it reports one."""
+    kind), reward (mean over agents), done, valid (the steps before a termination, as the trainer
+    counts them), and the env's fire outcome where it reports one; episode_reward is the
+    rollout's own (a scalar)."""
     import jax
     import jax.numpy as jnp
 
-    traj, _, _, extra = trainer.rollout(agent_state, key, 0.0, True, record=True)
+    traj, valid, episode_reward, extra = trainer.rollout(agent_state, key, 0.0, True, record=True)
     from envs_jax import HybridAction
 
     kind, param = jax.vmap(lambda k, p: trainer.env.clip_action(HybridAction(kind=k, param=p)))(
@@ -116,6 +118,8 @@ def record_rollout(trainer, agent_state, key):
         "param": param,
         "reward": jnp.mean(traj.reward, axis=-1),
         "done": extra["done"],
+        "valid": valid,
+        "episode_reward": episode_reward,
     }
     if "fire_outcome" in info:
         out["fire_outcome"] = info["fire_outcome"]
@@ -123,15 +127,15 @@ def record_rollout(trainer, agent_state, key):
 
 
 def to_episode(env, recorded, label: str = ""):
-    """Cut a `record_rollout` at its first `done` and turn it into a numpy `render.Episode`."""
+    """Cut a `record_rollout` after its valid steps (up to the first `done`) and turn it into a
+    numpy `render.Episode`."""
     import jax
     import numpy as np
 
     from envs_jax import render
 
     rec = jax.device_get(recorded)
-    done = np.asarray(rec["done"])
-    steps = int(np.argmax(done)) + 1 if done.any() else done.shape[0]
+    steps = int(np.sum(rec["valid"]))
 
     def states_and_final(now, after):  # s_0 … s_{T−1} from `now`, then s_T from `after`
         return np.concatenate([np.asarray(now)[:steps], np.asarray(after)[steps - 1 : steps]])
