@@ -29,7 +29,8 @@ def applicable_losses(config: TrainConfig) -> tuple[str, ...]:
         return ()
     if config.algo == "dqn":
         return ("critic_loss",)
-    if config.relation_kernels == 0:
+    # P-DQN has no attention; P-DGN-R has attention but no TRR term (λ = 0): no TRR loss either
+    if config.relation_kernels == 0 or config.trr_weight == 0.0:
         return ("critic_loss", "actor_loss")
     return ("critic_loss", "actor_loss", "trr_loss")
 
