@@ -10,12 +10,16 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import json
+import math
 from typing import Any
 
 from envs_jax.core import ConfigError, apply_overrides
 
 ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted", "random")
 FIXED_POLICIES = ("os-scripted", "random")  # evaluated, never trained
+# Algorithms that exist for one env only: checked in validate, so `train` refuses them before it
+# writes a run directory (the Olfati–Saber controller steers the engagement env's UAVs).
+ALGO_ENVS = {"os-scripted": ("engagement",)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,8 +83,19 @@ class TrainConfig:
     ckpt_keep: int = 3
 
     def validate(self) -> None:
+        """Refuse settings that make no sense, with a one-line ConfigError naming the field.
+
+        Rules: every float finite; lr_critic, lr_actor, lr_kappa > 0; lr_*_power,
+        max_grad_norm (0 disables), trr_lambda, eps_decay >= 0; eps_start, eps_end in [0, 1];
+        0 < gamma < 1; 0 < tau <= 1; log_std_min < log_std_max; counts and widths >= 1
+        (warmup_episodes, n_conv >= 0; dqn_bins >= 2; conv_hidden divisible by n_heads); an
+        algorithm bound to one env (ALGO_ENVS) only on that env.
+        """
         if self.algo not in ALGOS:
             raise ConfigError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
+        envs = ALGO_ENVS.get(self.algo)
+        if envs and self.env not in envs:
+            raise ConfigError(f"algo {self.algo} needs env {' or '.join(envs)}, not {self.env!r}")
         choices = {
             "lr_schedule": ("robbins_monro", "constant"),
             "trr_target": ("online", "target"),
@@ -90,17 +105,51 @@ class TrainConfig:
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
                 raise ConfigError(f"{name}={getattr(self, name)!r}; valid: {', '.join(valid)}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"{f.name}={value} must be a finite number")
         positive = ["episodes", "epoch", "batch_size", "buffer_size", "eval_every"]
         positive += ["eval_episodes", "chunk_episodes", "ckpt_every", "ckpt_keep", "n_heads"]
+        positive += ["encoder_out", "conv_hidden"]
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}={getattr(self, name)} must be >= 1")
-        if self.warmup_episodes < 0 or self.n_conv < 0 or self.dqn_bins < 2:
-            raise ConfigError("need warmup_episodes >= 0, n_conv >= 0 and dqn_bins >= 2")
+        for name in ("encoder_hidden", "policy_hidden", "critic_hidden"):
+            if any(width < 1 for width in getattr(self, name)):
+                raise ConfigError(f"{name}={getattr(self, name)}: every layer width must be >= 1")
+        bounds = {  # name: (lowest, highest, lowest allowed itself)
+            "warmup_episodes": (0, math.inf, True),
+            "n_conv": (0, math.inf, True),
+            "dqn_bins": (2, math.inf, True),
+            "lr_critic": (0.0, math.inf, False),  # a step size of 0 never learns
+            "lr_actor": (0.0, math.inf, False),
+            "lr_kappa": (0.0, math.inf, False),  # divides the update count
+            "lr_critic_power": (0.0, math.inf, True),  # negative: rates that grow
+            "lr_actor_power": (0.0, math.inf, True),
+            "max_grad_norm": (0.0, math.inf, True),
+            "trr_lambda": (0.0, math.inf, True),  # a weight on a KL: negative rewards divergence
+            "eps_start": (0.0, 1.0, True),  # probabilities
+            "eps_end": (0.0, 1.0, True),
+            "eps_decay": (0.0, math.inf, True),
+            "tau": (0.0, 1.0, False),
+        }
+        for name, (low, high, closed) in bounds.items():
+            value = getattr(self, name)
+            if value < low or (value == low and not closed) or value > high:
+                where = f"{'>=' if closed else '>'} {low}"
+                raise ConfigError(
+                    f"{name}={value} must be {where}"
+                    + (f" and <= {high}" if high < math.inf else "")
+                )
+        if not 0.0 < self.gamma < 1.0:  # discounted returns must be bounded
+            raise ConfigError(f"gamma={self.gamma}: need 0 < gamma < 1")
         if self.conv_hidden % self.n_heads:
             raise ConfigError(f"conv_hidden={self.conv_hidden} must divide by n_heads")
-        if not 0.0 < self.gamma < 1.0 or not 0.0 < self.tau <= 1.0:
-            raise ConfigError("need 0 < gamma < 1 and 0 < tau <= 1")
+        if self.log_std_min >= self.log_std_max:
+            raise ConfigError(
+                f"log_std_min={self.log_std_min} must be < log_std_max={self.log_std_max}"
+            )
 
     # derived (per algorithm) settings
     @property
@@ -124,10 +173,18 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> TrainConfig:
+        """The config of a run's config.json (its "seeds" popped by the caller); a key this
+        version does not know is an error, not dropped: the run was made by other code."""
         d = dict(d)
         env_overrides = _tuplify(sorted(d.pop("env_overrides", {}).items()))
         known = {f.name for f in dataclasses.fields(cls)}
-        config = apply_overrides(cls(), {k: v for k, v in d.items() if k in known}, "train")
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(
+                f"config.json has unknown setting(s) {', '.join(unknown)}: written by another "
+                "version of pdgn-jax?"
+            )
+        config = apply_overrides(cls(), d, "train")
         # JSON turns tuples into lists: restore the env overrides' tuples too
         return dataclasses.replace(config, env_overrides=env_overrides)
 
@@ -139,6 +196,8 @@ def _tuplify(pairs):
 def parse_value(text: str) -> Any:
     """A `--set` value: JSON (numbers, true/false, [lists], "strings") or a bare string;
     `a,b,c` is a list."""
+    if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+        return float(text)  # a number, so validate says "must be finite", not "not a float"
     try:
         return json.loads(text)
     except json.JSONDecodeError:

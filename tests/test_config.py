@@ -1,0 +1,81 @@
+"""TrainConfig.validate, resolve and from_json refuse what makes no sense, in one line naming the
+field (no JAX compile: resolve only builds the env's config)."""
+
+import json
+
+import pytest
+
+from envs_jax.core import ConfigError
+from pdgn_jax.cli import main
+from pdgn_jax.config import TrainConfig, parse_sets, resolve
+from pdgn_jax.runner import load_run_config
+
+
+def smoke(**sets) -> TrainConfig:
+    return resolve("spread", "pdgn", "smoke", sets)
+
+
+@pytest.mark.parametrize(
+    "setting, needle",
+    [
+        ("lr_critic=nan", "lr_critic=nan must be a finite number"),
+        ("lr_critic=NaN", "lr_critic=nan must be a finite number"),
+        ("lr_actor=inf", "lr_actor=inf must be a finite number"),
+        ("tau=-Infinity", "tau=-inf must be a finite number"),
+        ("lr_critic=0", "lr_critic=0.0 must be > 0.0"),
+        ("lr_actor=-1e-3", "lr_actor=-0.001 must be > 0.0"),
+        ("lr_kappa=0", "lr_kappa=0.0 must be > 0.0"),
+        ("lr_critic_power=-0.6", "lr_critic_power=-0.6 must be >= 0.0"),
+        ("eps_start=1.5", "eps_start=1.5 must be >= 0.0 and <= 1.0"),
+        ("eps_end=-0.1", "eps_end=-0.1 must be >= 0.0 and <= 1.0"),
+        ("eps_decay=-1e-4", "eps_decay=-0.0001 must be >= 0.0"),
+        ("max_grad_norm=-1", "max_grad_norm=-1.0 must be >= 0.0"),
+        ("trr_lambda=-0.03", "trr_lambda=-0.03 must be >= 0.0"),
+        ("log_std_min=2", "log_std_min=2.0 must be < log_std_max=2.0"),
+        ("gamma=1", "gamma=1.0: need 0 < gamma < 1"),
+        ("tau=0", "tau=0.0 must be > 0.0 and <= 1.0"),
+        ("encoder_out=0", "encoder_out=0 must be >= 1"),
+        ("policy_hidden=16,0", "policy_hidden=(16, 0): every layer width must be >= 1"),
+        ("dqn_bins=1", "dqn_bins=1 must be >= 2"),
+        ("warmup_episodes=-1", "warmup_episodes=-1 must be >= 0"),
+    ],
+)
+def test_nonsense_settings_are_refused(setting, needle):
+    train, _ = parse_sets([setting])
+    with pytest.raises(ConfigError) as err:
+        smoke(**train)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_edge_values_are_accepted():
+    c = smoke(eps_start=1.0, eps_end=0.0, eps_decay=0.0, max_grad_norm=0.0, trr_lambda=0.0)
+    assert (c.eps_end, c.max_grad_norm, c.trr_lambda) == (0.0, 0.0, 0.0)
+    assert smoke(lr_actor_power=0.0, tau=1.0, n_conv=0).tau == 1.0
+
+
+def test_os_scripted_needs_engagement_before_a_run_dir_exists(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="algo os-scripted needs env engagement, not 'spread'"):
+        resolve("spread", "os-scripted", "smoke")
+    assert resolve("engagement", "os-scripted", "smoke").algo == "os-scripted"
+    out = tmp_path / "run"
+    argv = ["train", "--algo", "os-scripted", "--env", "spread", "--preset", "smoke"]
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err == "pdgn: error: algo os-scripted needs env engagement, not 'spread'\n"
+    assert not out.exists()
+
+
+def test_from_json_round_trips_and_refuses_unknown_keys():
+    config = smoke(lr_critic=3e-3)
+    assert TrainConfig.from_json(json.loads(json.dumps(config.to_json()))) == config
+    with pytest.raises(ConfigError, match=r"config.json has unknown setting\(s\) bogus, lr\b"):
+        TrainConfig.from_json({**config.to_json(), "lr": 1e-3, "bogus": 1})
+
+
+def test_run_config_with_unknown_keys_is_an_error_but_seeds_are_not(tmp_path, capsys):
+    payload = {**smoke().to_json(), "seeds": [0, 1]}
+    (tmp_path / "config.json").write_text(json.dumps(payload))
+    assert load_run_config(tmp_path) == (smoke(), [0, 1])  # load_run_config pops "seeds"
+    (tmp_path / "config.json").write_text(json.dumps({**payload, "learning_rate": 1e-3}))
+    assert main(["train", "--resume", str(tmp_path), "--no-progress"]) == 2
+    assert "unknown setting(s) learning_rate" in capsys.readouterr().err
