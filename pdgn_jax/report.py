@@ -6,6 +6,13 @@ dict plus the learning curves; `pdgn_jax.commands.report` renders and writes the
 Problems that make a comparison wrong (different envs, one algorithm twice with clashing seeds) are
 `ReportError`s; problems a reader must know about (missing seeds, unfinished runs, other budgets)
 are warnings, printed and put at the top of report.md.
+
+What never reaches the statistics (each named in the warnings and the runs table):
+- a seed whose final evaluation(s) are missing or non-finite (a literal NaN/Infinity in
+  metrics.jsonl, or null on a scheduled evaluation episode: the runner writes NaN as null);
+- the seeds of a run whose summary.json says status "failed" (it diverged: its last good
+  evaluation is not a final reward), unless `include_failed` counts them as an interrupted run's.
+A summary.json that is not valid JSON makes its run incomplete ("unreadable"), not the report fail.
 """
 
 from __future__ import annotations
@@ -85,6 +92,13 @@ class Run:
     test: dict[int, tuple[np.ndarray, np.ndarray]]
     notes: list[str] = field(default_factory=list)  # load-time problems, become warnings
     logged: dict[int, int] = field(default_factory=dict)  # seed -> episodes with a row
+    # seed -> its evaluations in episode order, (episode, reward or None when missing/non-finite)
+    evals: dict[int, list[tuple[int, float | None]]] = field(default_factory=dict)
+    summary_error: str | None = None  # why summary.json could not be read
+
+    @property
+    def failed(self) -> bool:
+        return (self.summary or {}).get("status") == "failed"
 
     @property
     def algo(self) -> str:
@@ -117,12 +131,40 @@ def find_runs(root: Path) -> list[Path]:
     return sorted(found)
 
 
+def _finite(x) -> float | None:
+    """x as a float when it is a finite number, else None (NaN, ±Infinity, null, a string)."""
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+        return None
+    return float(x)
+
+
+def _read_summary(path: Path) -> tuple[dict | None, str | None]:
+    """(summary, None), (None, None) when there is none, or (None, why) when it is torn."""
+    if not path.exists():
+        return None, None
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        return None, f"summary.json unreadable ({e})"
+    if not isinstance(summary, dict):
+        return None, "summary.json unreadable (not a JSON object)"
+    return summary, None
+
+
+def _is_eval_episode(config: dict, episode: int) -> bool:
+    """docs/run-format.md's evaluation schedule, when config.json states it."""
+    every, total = config.get("eval_every"), config.get("episodes")
+    if not (isinstance(every, int) and isinstance(total, int) and every >= 1):
+        return False
+    return episode % every == every - 1 or episode == total - 1
+
+
 def load_run(path: Path) -> Run:
     config = _read_json(path / "config.json")
     missing = [k for k in ("env", "algo", "seeds") if k not in config]
     if missing:
         raise ReportError(f"{path / 'config.json'} lacks {', '.join(missing)}")
-    summary = _read_json(path / "summary.json") if (path / "summary.json").exists() else None
+    summary, summary_error = _read_summary(path / "summary.json")
     rows, notes, bad = {}, [], 0
     metrics = path / "metrics.jsonl"
     for line in metrics.read_text().splitlines() if metrics.exists() else []:
@@ -140,16 +182,28 @@ def load_run(path: Path) -> Run:
     stray = sorted({s for s, _ in rows} - seeds)
     if stray:
         notes.append(f"rows for seeds {stray} not in config.json ignored")
-    train, test = {}, {}
+    train, test, evals, bad_train = {}, {}, {}, 0
     for seed in config["seeds"]:
         mine = sorted((e, r) for (s, e), r in rows.items() if s == seed)
-        train[seed] = _series([(e, r.get("train_reward")) for e, r in mine])
-        test[seed] = _series([(e, r.get("test_reward")) for e, r in mine])
+        rewards = [(e, r.get("train_reward")) for e, r in mine]
+        bad_train += sum(v is not None and _finite(v) is None for _, v in rewards)
+        train[seed] = _series(rewards)
+        # an evaluation row: a scheduled evaluation episode, or any row with a test reward
+        evals[seed] = [
+            (e, _finite(r.get("test_reward")))
+            for e, r in mine
+            if r.get("test_reward") is not None or _is_eval_episode(config, e)
+        ]
+        test[seed] = _series(evals[seed])
+    if bad_train:
+        notes.append(f"{bad_train} non-finite train reward(s) left out of the curves")
     logged = {seed: sum(1 for s, _ in rows if s == seed) for seed in config["seeds"]}
-    return Run(path, config, summary, train, test, notes, logged)
+    return Run(path, config, summary, train, test, notes, logged, evals, summary_error)
 
 
 def _series(pairs) -> tuple[np.ndarray, np.ndarray]:
+    """(episodes, values) of the pairs whose value is a finite number."""
+    pairs = [(e, _finite(v)) for e, v in pairs]
     pairs = [(e, v) for e, v in pairs if v is not None]
     return np.array([e for e, _ in pairs], dtype=np.int64), np.array([v for _, v in pairs], float)
 
@@ -158,8 +212,12 @@ def incomplete_reasons(run: Run) -> list[str]:
     """Why a run is not a finished run of its full budget (empty when it is)."""
     summary, reasons = run.summary, []
     total = (summary or {}).get("episodes_total", run.config.get("episodes"))
-    if summary is None:
+    if run.summary_error:
+        reasons.append(run.summary_error)
+    elif summary is None:
         reasons.append("no summary.json (still running, or killed)")
+    elif run.failed:
+        reasons.append(f"failed: {summary.get('message') or 'status failed'}")
     elif summary.get("status") != "finished":
         reasons.append(f"status {summary.get('status')!r}")
     elif summary.get("complete") is False:
@@ -179,7 +237,7 @@ def _summary_disagrees(run: Run) -> bool:
     last = [run.test[s][1][-1] if len(run.test[s][1]) else None for s in run.seeds]
     return any(
         (a is None) != (b is None) or (a is not None and not math.isclose(a, b, rel_tol=1e-6))
-        for a, b in zip(finals, last)
+        for a, b in zip(map(_finite, finals), last)
     )
 
 
@@ -191,6 +249,7 @@ class Algo:
     runs: list[Run]
     finals: dict[int, float] = field(default_factory=dict)  # seed -> final test reward
     final_episodes: dict[int, list[int]] = field(default_factory=dict)  # the evals averaged
+    left_out: dict[int, str] = field(default_factory=dict)  # seed -> why it has no final reward
 
     @property
     def name(self) -> str:
@@ -218,9 +277,13 @@ def _merge(runs: list[Run]) -> list[Run]:
     return runs
 
 
-def collect(runs: list[Run], final_window: int, allow_mixed: bool) -> tuple[list[Algo], list]:
-    """Group runs by algorithm, check comparability, and pick each seed's final reward."""
+def collect(
+    runs: list[Run], final_window: int, allow_mixed: bool, include_failed: bool = False
+) -> tuple[list[Algo], list, list[Run]]:
+    """Group runs by algorithm, check comparability, and pick each seed's final reward.
+    Returns the algorithms, the warnings and the runs left out whole (failed ones)."""
     warnings: list[str] = []
+    failed: list[Run] = []
     envs = {}
     for r in runs:
         envs.setdefault(r.env_key, []).append(str(r.path))
@@ -234,7 +297,15 @@ def collect(runs: list[Run], final_window: int, allow_mixed: bool) -> tuple[list
     usable = []
     for r in runs:
         warnings += [f"{r.path}: {note}" for note in r.notes]
-        if not any(len(r.test[s][0]) for s in r.seeds):
+        if r.failed and not include_failed:
+            warnings.append(
+                f"{r.path} ({display_name(r.algo)}) FAILED ({'; '.join(incomplete_reasons(r))}); "
+                "its seeds are left out of the statistics (--include-failed counts their last "
+                "evaluations)"
+            )
+            failed.append(r)
+            continue
+        if not any(r.evals[s] for s in r.seeds):
             warnings.append(f"{r.path} ({display_name(r.algo)}): no evaluation rows yet; skipped")
             continue
         if _summary_disagrees(r):
@@ -263,20 +334,44 @@ def collect(runs: list[Run], final_window: int, allow_mixed: bool) -> tuple[list
         algo = Algo(name, group)
         for r in group:
             for s in r.seeds:
-                eps, vals = r.test[s]
-                if not len(vals):
-                    warnings.append(f"{r.path}: seed {s} has no evaluation; dropped")
-                    continue
-                if len(vals) < final_window:
-                    warnings.append(
-                        f"{r.path}: seed {s} has {len(vals)} evaluations, fewer than "
-                        f"--final-window {final_window}; all are averaged"
-                    )
-                algo.finals[s] = float(np.mean(vals[-final_window:]))
-                algo.final_episodes[s] = eps[-final_window:].tolist()
-        algos.append(algo)
+                warnings += _final_reward(algo, r, s, final_window)
+        if algo.finals:
+            algos.append(algo)
+        else:
+            warnings.append(f"{algo.name}: no seed has a finite final reward; left out")
     warnings += _cross_checks(algos)
-    return algos, warnings
+    return algos, warnings, failed
+
+
+def _final_reward(algo: Algo, r: Run, s: int, final_window: int) -> list[str]:
+    """Put seed s's final reward into algo.finals (or why not into algo.left_out); warnings."""
+    evals = r.evals[s]
+    if not evals:
+        algo.left_out[s] = "no evaluation"
+        return [f"{r.path}: seed {s} has no evaluation; dropped"]
+    out = []
+    if len(evals) < final_window:
+        out.append(
+            f"{r.path}: seed {s} has {len(evals)} evaluations, fewer than "
+            f"--final-window {final_window}; all are averaged"
+        )
+    window = evals[-final_window:]
+    bad = [e for e, v in evals if v is None]
+    if any(v is None for _, v in window):
+        algo.left_out[s] = f"non-finite final test reward (episode {', '.join(map(str, bad))})"
+        return [
+            *out,
+            f"{r.path}: seed {s} has a missing or non-finite test reward at episode(s) "
+            f"{', '.join(map(str, bad))}, among its final evaluations; left out of the statistics",
+        ]
+    if bad:
+        out.append(
+            f"{r.path}: seed {s} has a missing or non-finite test reward at episode(s) "
+            f"{', '.join(map(str, bad))} (not a final one); left out of its curve"
+        )
+    algo.finals[s] = float(np.mean([v for _, v in window]))
+    algo.final_episodes[s] = [e for e, _ in window]
+    return out
 
 
 def _cross_checks(algos: list[Algo]) -> list[str]:
@@ -314,9 +409,11 @@ def build_report(
     allow_mixed: bool = False,
     smooth: int = plots.SMOOTH,
     algos: list[str] | None = None,
+    include_failed: bool = False,
 ) -> tuple[dict, list]:
     """The report as a JSON-ready dict, and the learning curves (plots.AlgoCurves) to draw.
-    `algos` keeps only those algorithms' runs (e.g. the paper table's, leaving out references)."""
+    `algos` keeps only those algorithms' runs (e.g. the paper table's, leaving out references);
+    `include_failed` counts a failed run's seeds by their last finite evaluations."""
     root = Path(root)
     if not root.is_dir():
         raise ReportError(f"{root} is not a directory")
@@ -331,9 +428,9 @@ def build_report(
         if missing:
             raise ReportError(f"no runs of {', '.join(missing)} below {root}")
         runs = [r for r in runs if r.algo in algos]
-    algos, warnings = collect(runs, final_window, allow_mixed)
+    algos, warnings, failed = collect(runs, final_window, allow_mixed, include_failed)
     if not algos:
-        raise ReportError(f"no run below {root} has an evaluation yet: {'; '.join(warnings)}")
+        raise ReportError(f"no run below {root} has a final reward: {'; '.join(warnings)}")
     groups = [np.array(list(a.finals.values())) for a in algos]
     names = [a.name for a in algos]
     report = {
@@ -343,6 +440,9 @@ def build_report(
         "presets": sorted({str(r.config.get("preset")) for a in algos for r in a.runs}),
         "final_window": final_window,
         "algorithms": [_algo_entry(a, root) for a in algos],
+        "left_out_runs": [
+            {**_run_entry(r, root), "algo": r.algo, "name": display_name(r.algo)} for r in failed
+        ],
         "table": {
             "rows": list(STAT_ROWS),
             "std": "sample standard deviation (ddof = 1)",
@@ -376,18 +476,21 @@ def _algo_entry(a: Algo, root: Path) -> dict:
         "seeds": sorted(a.finals),
         "final_test_reward": {str(s): v for s, v in sorted(a.finals.items())},
         "final_eval_episodes": {str(s): e for s, e in sorted(a.final_episodes.items())},
-        "runs": [
-            {
-                "path": r.path.relative_to(root).as_posix() or ".",
-                "seeds": r.seeds,
-                "preset": r.config.get("preset"),
-                "episodes": r.config.get("episodes"),
-                "changed": preset_changes(r),
-                "status": (r.summary or {}).get("status", "no summary.json"),
-                "incomplete": incomplete_reasons(r),
-            }
-            for r in a.runs
-        ],
+        "left_out_seeds": {str(s): why for s, why in sorted(a.left_out.items())},
+        "runs": [_run_entry(r, root) for r in a.runs],
+    }
+
+
+def _run_entry(r: Run, root: Path) -> dict:
+    status = "unreadable summary.json" if r.summary_error else "no summary.json"
+    return {
+        "path": r.path.relative_to(root).as_posix() or ".",
+        "seeds": r.seeds,
+        "preset": r.config.get("preset"),
+        "episodes": r.config.get("episodes"),
+        "changed": preset_changes(r),
+        "status": (r.summary or {}).get("status", status),
+        "incomplete": incomplete_reasons(r),
     }
 
 

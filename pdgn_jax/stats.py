@@ -39,6 +39,15 @@ def summary_row(x) -> dict:
     }
 
 
+def _finite_groups(groups) -> list[np.ndarray]:
+    """The groups as float arrays; a NaN or ±inf is an error, never a silent "all tie" or a
+    rank: the report leaves non-finite final rewards out before it calls a test."""
+    out = [np.asarray(g, dtype=float) for g in groups]
+    if not all(np.all(np.isfinite(g)) for g in out):
+        raise ValueError("rank tests need finite samples; a group holds NaN or inf")
+    return out
+
+
 class KruskalResult(NamedTuple):
     H: float
     df: int
@@ -49,7 +58,7 @@ def kruskal_wallis(groups) -> KruskalResult:
     """Kruskal–Wallis H test (scipy; tie-corrected H, chi-square p). nan when all values tie."""
     with warnings.catch_warnings():  # all-identical data: scipy warns and returns nan; we say so
         warnings.simplefilter("ignore", RuntimeWarning)
-        h, p = sps.kruskal(*[np.asarray(g, dtype=float) for g in groups])
+        h, p = sps.kruskal(*_finite_groups(groups))
     return KruskalResult(float(h), len(groups) - 1, float(p))
 
 
@@ -120,7 +129,7 @@ def dunn(groups) -> tuple[np.ndarray, np.ndarray]:
     `holm_matrix` to p. Using the pooled ranks (not re-ranking each pair) is what makes it the
     post-hoc of Kruskal–Wallis: with two groups z² equals scipy's H.
     """
-    groups = [np.asarray(g, dtype=float) for g in groups]
+    groups = _finite_groups(groups)
     sizes = np.array([g.size for g in groups])
     pooled = np.concatenate(groups)
     big_n = pooled.size
@@ -142,6 +151,7 @@ def pairwise_mann_whitney(groups) -> tuple[np.ndarray, np.ndarray]:
 
     U[i, j] is the U statistic of algorithm i against j (U[i, j] + U[j, i] = n_i n_j). Unadjusted.
     """
+    groups = _finite_groups(groups)
     k = len(groups)
     u = np.full((k, k), np.nan)
     p = np.full((k, k), np.nan)

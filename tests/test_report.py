@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -338,3 +339,78 @@ def test_preset_changes_count_the_presets_per_algorithm_settings(tmp_path, monke
     rep, _ = report.build_report(root)
     changed = {a["algo"]: a["runs"][0]["changed"] for a in rep["algorithms"]}
     assert changed == {"pdgn": {"lr_critic": 1e-3}, "dqn": {}}
+
+
+def rising(finals: list[float]) -> dict[int, list[float]]:
+    """The fixture's default evaluations (episodes 4, 9, 14, 19), ending at `finals`."""
+    return {s: [f - 7.5, f - 5.0, f - 2.5, f] for s, f in enumerate(finals)}
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, None])  # None: the runner's null for NaN
+def test_non_finite_final_reward_is_left_out_not_a_tie(tmp_path, bad):
+    experiment(tmp_path)
+    evals = rising(PDGN)
+    evals[2][-1] = bad  # seed 2's final evaluation
+    evals[4][1] = bad  # seed 4's second one: not final, so seed 4 counts
+    write_run(tmp_path / "pdgn", "pdgn", PDGN, evals=evals)
+    rep, curves = report.build_report(tmp_path)
+    kept = [v for s, v in enumerate(PDGN) if s != 2]
+    assert rep["table"]["values"]["P-DGN"]["n"] == 4
+    assert rep["algorithms"][0]["final_test_reward"] == {
+        str(s): v for s, v in enumerate(PDGN) if s != 2
+    }
+    assert rep["algorithms"][0]["left_out_seeds"] == {
+        "2": "non-finite final test reward (episode 19)"
+    }
+    h, p = sps.kruskal(kept, PDQN, DQN)
+    assert (rep["kruskal_wallis"]["H"], rep["kruskal_wallis"]["p"]) == (
+        pytest.approx(h),
+        pytest.approx(p),
+    )
+    found = rep["warnings"]
+    assert any(
+        "seed 2 has a missing or non-finite test reward at episode(s) 19" in w for w in found
+    )
+    assert any(
+        "seed 4 has a missing or non-finite test reward at episode(s) 9 (not a final" in w
+        for w in found
+    )
+    assert all(np.all(np.isfinite(c.test.mean)) for c in curves)
+    assert main(["report", str(tmp_path)]) == 0
+    assert (
+        "**seed 2 left out**: non-finite final test reward" in (tmp_path / "report.md").read_text()
+    )
+
+
+def test_torn_summary_does_not_stop_the_report(tmp_path):
+    experiment(tmp_path)
+    (tmp_path / "dqn" / "summary.json").write_text('{"env": "spread", "status": "fini')
+    rep, _ = report.build_report(tmp_path)
+    assert rep["table"]["values"]["DQN"]["n"] == 5  # its metrics.jsonl is whole
+    assert any("(DQN) is incomplete: summary.json unreadable" in w for w in rep["warnings"])
+    dqn = rep["algorithms"][2]["runs"][0]
+    assert dqn["status"] == "unreadable summary.json"
+    assert dqn["incomplete"][0].startswith("summary.json unreadable (")
+    (tmp_path / "dqn" / "summary.json").write_text("[1, 2]")
+    assert report.build_report(tmp_path)[0]["algorithms"][2]["runs"][0]["incomplete"] == [
+        "summary.json unreadable (not a JSON object)"
+    ]
+
+
+def test_failed_run_is_shown_as_failed_and_left_out(tmp_path, capsys):
+    experiment(tmp_path)
+    run = write_run(tmp_path / "dqn", "dqn", DQN, status="failed", episodes_done=12)
+    summary = json.loads((run / "summary.json").read_text())
+    message = "non-finite critic_loss at episode 12 (seed 3); the run stopped"
+    (run / "summary.json").write_text(json.dumps({**summary, "message": message}))
+    rep, _ = report.build_report(tmp_path)
+    assert list(rep["table"]["values"]) == ["P-DGN", "P-DQN"]
+    assert rep["left_out_runs"][0]["name"] == "DQN"
+    assert any(f"(DQN) FAILED (failed: {message}" in w for w in rep["warnings"])
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert f"| 20 | **left out** (failed: {message}" in md
+    assert main(["report", str(tmp_path), "--include-failed"]) == 0
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["table"]["values"]["DQN"]["n"] == 5 and rep["left_out_runs"] == []
+    assert any(f"(DQN) is incomplete: failed: {message}" in w for w in rep["warnings"])

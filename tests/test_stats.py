@@ -125,3 +125,12 @@ def test_bootstrap_ci_contains_estimate_and_is_deterministic():
     )
     lo_m, hi_m = stats.bootstrap_ci(x, np.mean, key="pdgn")
     assert lo_m <= np.mean(x) <= hi_m
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_rank_tests_refuse_non_finite_samples(bad):
+    """A NaN must never be read as "all tie" (scipy's nan) nor ranked as a number."""
+    groups = [[1.0, 2.0, bad], [3.0, 4.0, 5.0]]
+    for test in (stats.kruskal_wallis, stats.dunn, stats.pairwise_mann_whitney):
+        with pytest.raises(ValueError, match="finite"):
+            test(groups)

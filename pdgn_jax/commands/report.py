@@ -30,6 +30,11 @@ def add_arguments(parser) -> None:
         "--allow-mixed", action="store_true", help="report runs of different envs together"
     )
     parser.add_argument(
+        "--include-failed",
+        action="store_true",
+        help="count a failed run's seeds by their last finite evaluations (default: left out)",
+    )
+    parser.add_argument(
         "--smooth",
         type=int,
         default=50,
@@ -46,6 +51,7 @@ def run(args) -> int:
         allow_mixed=args.allow_mixed,
         smooth=args.smooth,
         algos=args.algos,
+        include_failed=args.include_failed,
     )
 
 
@@ -305,14 +311,21 @@ def _iqm_section(report: dict, names: list[str]) -> list[str]:
 
 def _runs_section(report: dict) -> list[str]:
     rows = []
-    for a in report["algorithms"]:
-        for r in a["runs"]:
-            seeds = ", ".join(str(s) for s in r["seeds"])
-            problems = "; ".join(r["incomplete"]) or "complete"
-            changed = ", ".join(f"{k}={v}" for k, v in r["changed"].items()) or "–"
-            rows.append(
-                [a["name"], r["path"], seeds, str(r["preset"]), changed, str(r["episodes"])]
-                + [problems]
-            )
+    listed = [(a, r, False) for a in report["algorithms"] for r in a["runs"]]
+    listed += [(r, r, True) for r in report.get("left_out_runs", [])]
+    for a, r, whole in listed:
+        seeds = ", ".join(str(s) for s in r["seeds"])
+        problems = "; ".join(r["incomplete"]) or "complete"
+        if whole:
+            problems = f"**left out** ({problems})"
+        left = a.get("left_out_seeds", {})
+        problems += "".join(
+            f"; **seed {s} left out**: {left[str(s)]}" for s in r["seeds"] if str(s) in left
+        )
+        changed = ", ".join(f"{k}={v}" for k, v in r["changed"].items()) or "–"
+        rows.append(
+            [a["name"], r["path"], seeds, str(r["preset"]), changed, str(r["episodes"])]
+            + [problems]
+        )
     header = ["algorithm", "run", "seeds", "preset", "changed from the preset", "episodes"]
     return ["## Runs", "", *_md_table([*header, "state"], rows), ""]
