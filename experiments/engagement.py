@@ -6,6 +6,19 @@ shrink the problem to fit a 2-core CPU; each departure is listed where it is mad
 
 ALGORITHMS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted")  # Table 3 + the classical baseline
 
+# Table 3 as published: final test reward of 5 runs of 18 000 episodes each; `pdgn report` sets
+# it beside ours. tests/test_report.py checks it against experiments/paper_tables.json.
+PAPER_TABLE = {
+    "table": "Table 3",
+    "episodes": 18000,
+    "results": {
+        "pdgn": dict(mean=-276.81, std=47.96, best=-215.62, median=-281.91, worst=-333.35),
+        "pdgn-r": dict(mean=-498.10, std=82.41, best=-406.17, median=-494.84, worst=-623.81),
+        "pdqn": dict(mean=-1512.91, std=671.16, best=-390.05, median=-1452.45, worst=-2214.00),
+        "dqn": dict(mean=-1401.83, std=1348.70, best=-173.96, median=-968.22, worst=-4029.81),
+    },
+}
+
 PAPER = {
     "episodes": 18_000,
     "warmup_episodes": 250,

@@ -6,6 +6,18 @@ depart from it only to fit a 2-core CPU; each departure is listed where it is ma
 
 ALGORITHMS = ("pdgn", "pdqn", "dqn")  # the columns of Table 5
 
+# Table 5 as published: final test reward of 5 runs of 5000 episodes each; `pdgn report` sets it
+# beside ours. tests/test_report.py checks it against experiments/paper_tables.json.
+PAPER_TABLE = {
+    "table": "Table 5",
+    "episodes": 5000,
+    "results": {
+        "pdgn": dict(mean=-25.49, std=1.69, best=-22.79, median=-25.85, worst=-27.29),
+        "pdqn": dict(mean=-26.88, std=0.75, best=-26.09, median=-26.78, worst=-28.03),
+        "dqn": dict(mean=-32.15, std=3.35, best=-29.68, median=-30.81, worst=-38.65),
+    },
+}
+
 PAPER = {
     "episodes": 5000,
     "warmup_episodes": 800,

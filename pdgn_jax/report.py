@@ -17,6 +17,7 @@ A summary.json that is not valid JSON makes its run incomplete ("unreadable"), n
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -42,29 +43,9 @@ STAT_ROWS = {
     "median": "median reward",
     "worst": "worst reward",
 }
-# Source: P-DGN, Biomimetics 2026, 11(4), 232 — Table 3 (target engagement) and Table 5 (simple
-# spread), final test reward of 5 runs each; copied here so the report works on a fresh clone.
-PAPER_TABLES = {
-    "engagement": {
-        "table": "Table 3",
-        "episodes": 18000,
-        "results": {
-            "pdgn": dict(mean=-276.81, std=47.96, best=-215.62, median=-281.91, worst=-333.35),
-            "pdgn-r": dict(mean=-498.10, std=82.41, best=-406.17, median=-494.84, worst=-623.81),
-            "pdqn": dict(mean=-1512.91, std=671.16, best=-390.05, median=-1452.45, worst=-2214.00),
-            "dqn": dict(mean=-1401.83, std=1348.70, best=-173.96, median=-968.22, worst=-4029.81),
-        },
-    },
-    "spread": {
-        "table": "Table 5",
-        "episodes": 5000,
-        "results": {
-            "pdgn": dict(mean=-25.49, std=1.69, best=-22.79, median=-25.85, worst=-27.29),
-            "pdqn": dict(mean=-26.88, std=0.75, best=-26.09, median=-26.78, worst=-28.03),
-            "dqn": dict(mean=-32.15, std=3.35, best=-29.68, median=-30.81, worst=-38.65),
-        },
-    },
-}
+# The published table an experiment is compared with lives with the experiment:
+# experiments/<env>.py's PAPER_TABLE (this paper's numbers, copied so a fresh clone has them).
+PAPER_SOURCE = "P-DGN, Biomimetics 2026, 11(4), 232"
 # keys that legitimately differ between two runs of one algorithm that are merged
 RUN_SPECIFIC_KEYS = ("seeds", "out", "resume")
 
@@ -553,9 +534,17 @@ def _iqm(algos: list[Algo], groups: list[np.ndarray]) -> dict:
     return out
 
 
+def paper_table(env: str) -> dict | None:
+    """experiments/<env>.py's PAPER_TABLE (table, episodes, results by algo), None if none."""
+    try:
+        return getattr(importlib.import_module(f"experiments.{env}"), "PAPER_TABLE", None)
+    except ModuleNotFoundError:
+        return None
+
+
 def _paper(algos: list[Algo]) -> dict | None:
     envs = {r.config["env"] for a in algos for r in a.runs}
-    paper = PAPER_TABLES.get(envs.pop()) if len(envs) == 1 else None
+    paper = paper_table(envs.pop()) if len(envs) == 1 else None
     if paper is None:
         return None
     results = {display_name(k): v for k, v in paper["results"].items()}
@@ -564,7 +553,7 @@ def _paper(algos: list[Algo]) -> dict | None:
     return {
         **paper,
         "results": results,
-        "source": "P-DGN, Biomimetics 2026, 11(4), 232",
+        "source": PAPER_SOURCE,
         "env_differs": [json.loads(o) for o in env_differs],  # our env settings unlike the paper's
     }
 

@@ -225,17 +225,21 @@ def test_algorithm_order_and_single_seed(tmp_path):
 
 
 def test_paper_tables_transcribed():
-    source = Path("/work/shared/paper/tables.json")
-    if not source.exists():
-        pytest.skip("paper tables not available on this machine")
-    tables = json.loads(source.read_text())
+    """Each experiment's PAPER_TABLE equals the repo's copy of the paper's transcribed tables."""
+    tables = json.loads((Path(__file__).parents[1] / "experiments/paper_tables.json").read_text())
     for env, key in (
         ("spread", "table5_spread_results"),
         ("engagement", "table3_engagement_results"),
     ):
-        ours = {report.display_name(a): v for a, v in report.PAPER_TABLES[env]["results"].items()}
+        table = report.paper_table(env)
+        ours = {report.display_name(a): v for a, v in table["results"].items()}
         theirs = {k: v for k, v in tables[key].items() if k != "note"}
         assert ours == theirs
+    assert report.paper_table("probe") is None
+    shared = Path("/work/shared/paper/tables.json")  # the project's original, where present
+    if shared.exists():
+        original = json.loads(shared.read_text())
+        assert all(tables[k] == original[k] for k in tables if k != "note")
 
 
 def test_report_does_not_import_jax():
