@@ -1,5 +1,6 @@
 """One config file per paper table (`spread`, `engagement`, plus `probe` for tests): each holds
-ALGORITHMS and PRESETS (paper | quick | smoke) as plain data, importable without JAX."""
+ALGORITHMS, PRESETS (paper | quick | smoke) and, where the paper has one, PAPER_TABLE (the published
+results the report sets beside ours) as plain data, importable without JAX."""
 
 from __future__ import annotations
 
