@@ -1,4 +1,5 @@
 # pdgn-jax: every target works from a fresh clone; `make install` creates .venv.
+PYTHON_GIVEN := $(filter command line environment environment override,$(origin PYTHON))
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -16,11 +17,24 @@ RUN    ?=
 ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment report render bench-env bench-train \
-	install-peers install-torch constraints clean
+	install-peers install-torch constraints clean FORCE
 
-# The venv is (re)built when it is missing or the project's requirements change.
+# The venv is (re)built when it is missing, when the project's requirements change, and when it
+# runs another Python (major.minor) than the one wanted: PYTHON's when given (`make install
+# PYTHON=python3.12` over a 3.11 .venv rebuilds it), else its own, so a plain `make test` never
+# swaps a venv's interpreter. Nothing changed: `make install` does nothing.
+pyver = $(shell $(1) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
+VENV_PYVER := $(if $(wildcard $(PY)),$(call pyver,$(PY)))
+WANT_PYVER := $(if $(PYTHON_GIVEN),$(call pyver,$(PYTHON)),$(or $(VENV_PYVER),$(call pyver,$(PYTHON))))
 STAMP := $(VENV)/.installed
+ifneq ($(VENV_PYVER),$(WANT_PYVER))
+$(STAMP): FORCE
+endif
 $(STAMP): pyproject.toml constraints.txt
+	@test -n "$(WANT_PYVER)" || { echo "make: PYTHON=$(PYTHON) does not run a Python" >&2; exit 1; }
+	@if test -d $(VENV) && test "$(VENV_PYVER)" != "$(WANT_PYVER)"; then \
+		echo "rebuilding $(VENV): it runs Python $(or $(VENV_PYVER),?), PYTHON=$(PYTHON) is $(WANT_PYVER)"; \
+		rm -rf $(VENV); fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -c constraints.txt -e '.[dev]'

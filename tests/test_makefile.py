@@ -1,0 +1,62 @@
+"""`make install` rebuilds a venv that runs another Python than the PYTHON asked for, and does
+nothing when nothing changed (checked with `make -n` on a fake venv: nothing is installed)."""
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).parents[1]
+pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
+
+
+def fake_python(path: Path, version: str) -> Path:
+    """A stand-in interpreter that answers the Makefile's version probe with `version`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"#!/bin/sh\necho {version}\n")
+    path.chmod(0o755)
+    return path
+
+
+def make_install(venv: Path, *args: str, dry: bool = True) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHON", "MAKEFLAGS", "MAKELEVEL")}
+    argv = ["make", *(["-n"] if dry else []), "install", f"VENV={venv}", *args]
+    return subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True)
+
+
+def dry_install(venv: Path, *args: str) -> str:
+    done = make_install(venv, *args)
+    return done.stdout + done.stderr
+
+
+@pytest.fixture
+def venv_311(tmp_path) -> Path:
+    venv = tmp_path / "venv"
+    fake_python(venv / "bin" / "python", "3.11")
+    (venv / ".installed").touch()  # newer than pyproject.toml and constraints.txt
+    return venv
+
+
+def test_install_rebuilds_a_venv_of_another_python(tmp_path, venv_311):
+    py312 = fake_python(tmp_path / "py312" / "python3.12", "3.12")
+    out = dry_install(venv_311, f"PYTHON={py312}")
+    assert f"rebuilding {venv_311}: it runs Python 3.11, PYTHON={py312} is 3.12" in out
+    assert f"rm -rf {venv_311}" in out and f"{py312} -m venv {venv_311}" in out
+
+
+def test_install_is_a_no_op_when_nothing_changed(tmp_path, venv_311):
+    py311 = fake_python(tmp_path / "py311" / "python3.11", "3.11")
+    for args in ([], [f"PYTHON={py311}"]):  # a plain `make install` keeps the venv's Python
+        out = dry_install(venv_311, *args)
+        assert "Nothing to be done for 'install'" in out and "pip" not in out
+
+
+def test_install_refuses_a_python_that_does_not_run(tmp_path, venv_311):
+    """Run for real: the recipe's first line stops it, before the venv is touched."""
+    nope = tmp_path / "nope"
+    done = make_install(venv_311, f"PYTHON={nope}", dry=False)
+    assert done.returncode != 0
+    assert f"make: PYTHON={nope} does not run a Python" in done.stderr
+    assert (venv_311 / "bin" / "python").exists()
