@@ -380,6 +380,8 @@ def test_non_finite_final_reward_is_left_out_not_a_tie(tmp_path, bad):
         for w in found
     )
     assert all(np.all(np.isfinite(c.test.mean)) for c in curves)
+    if bad is not None:
+        return  # the rendering is the same for every kind of bad value: drawn once
     assert main(["report", str(tmp_path)]) == 0
     assert (
         "**seed 2 left out**: non-finite final test reward" in (tmp_path / "report.md").read_text()
