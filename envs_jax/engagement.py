@@ -96,6 +96,7 @@ class EngagementConfig:
     collision_radius: float = 1.0
     collision_floor: float = 0.2
     clearance_penalty: float = 5.0
+    clearance_reading: str = "continuous"  # Table 1's clearance ramp, see clearance_reward
     hit_scale: float = 2.0
     fratricide_penalty: float = 10.0
     miss_penalty: float = 2.0
@@ -128,6 +129,16 @@ class EngagementConfig:
             raise ConfigError("dt, r_min > 0, spawn_candidates >= 1, rally_steps >= 0 required")
         if self.rally_point not in ("centroid", "center"):
             raise ConfigError(f"rally_point={self.rally_point!r}; valid: centroid, center")
+        if self.clearance_reading not in rw.CLEARANCE_READINGS:
+            raise ConfigError(
+                f"clearance_reading={self.clearance_reading!r}; valid: "
+                + ", ".join(rw.CLEARANCE_READINGS)
+            )
+        # A zero buffer width divides by zero in move_targets (NaN positions); a zero collision
+        # floor turns coincident UAVs into −inf.
+        for name in ("buffer_boundary", "buffer_obstacle", "buffer_uav", "collision_floor"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name}={getattr(self, name)} must be > 0")
 
 
 @struct.dataclass
@@ -383,6 +394,12 @@ class Engagement(Environment):
                 state.agent_pos, neighbors, mask, c.collision_radius, c.collision_floor
             ),
             "r_clearance": rw.clearance_reward(
-                state.agent_pos, centers, radii, valid, c.hit_range, c.clearance_penalty
+                state.agent_pos,
+                centers,
+                radii,
+                valid,
+                c.hit_range,
+                c.clearance_penalty,
+                c.clearance_reading,
             ),
         }

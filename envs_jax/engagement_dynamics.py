@@ -36,9 +36,11 @@ def unicycle_step(pos, speed, heading, accel, omega, config):
     """Paper Eq. 9 under the Eq. 10 bounds: v first (clipped to [v_min, v_max]), then θ (with
     |ω| ≤ min(ω_max, v_new/R_min)), then the position with the new v and θ; then the boundary.
 
-    Agents stay in [r, L − r]² (r the UAV radius): a coordinate that leaves is clamped and the
-    heading is mirrored in that wall (θ → π − θ for x, θ → −θ for y), so a UAV, which cannot
-    hover, slides off the wall instead of pressing into it.
+    Agents stay in [r, L − r]² (r the UAV radius): a coordinate that leaves is clamped and, if
+    the step was heading out through that wall, the heading is mirrored in it (θ → π − θ for x,
+    θ → −θ for y), so a UAV, which cannot hover, slides off the wall instead of pressing into it.
+    An agent placed outside [r, L − r] by hand is pulled in, and keeps a heading that already
+    points inwards (mirroring it would turn it outwards).
 
     pos: f[N, 2], speed, heading, accel, omega: f[N] -> (pos f[N, 2], speed f[N], heading f[N])
     """
@@ -49,9 +51,11 @@ def unicycle_step(pos, speed, heading, accel, omega, config):
     heading = heading + jnp.clip(omega, -w_max, w_max) * c.dt
     step = speed[:, None] * jnp.stack([jnp.cos(heading), jnp.sin(heading)], axis=-1) * c.dt
     raw = pos + step
-    new = jnp.clip(raw, c.agent_radius, c.map_size - c.agent_radius)
-    heading = jnp.where(new[:, 0] != raw[:, 0], jnp.pi - heading, heading)
-    heading = jnp.where(new[:, 1] != raw[:, 1], -heading, heading)
+    lo, hi = c.agent_radius, c.map_size - c.agent_radius
+    new = jnp.clip(raw, lo, hi)
+    outward = ((raw < lo) & (step < 0)) | ((raw > hi) & (step > 0))  # [N, 2]
+    heading = jnp.where(outward[:, 0], jnp.pi - heading, heading)
+    heading = jnp.where(outward[:, 1], -heading, heading)
     return new, speed, wrap_angle(heading)
 
 
@@ -111,14 +115,15 @@ def _pick(score):
 def spawn(key, config) -> dict:
     """A random layout (SPEC §5.2), the fields of a fresh EngagementState as a dict.
 
-    Agents: uniform in a spawn_box square whose corner is uniform in the map, headings uniform in
-    [−π, π), speed v_min. Targets, then obstacles, are placed one after another (static loops over
-    M and O). Each draws `spawn_candidates` candidates at once and keeps the first that satisfies
-    its constraints — targets: ≥ target_spawn_dist from the box, clear of earlier targets;
-    obstacles (radius U[r_min, r_max]): clear of the box, the targets and earlier obstacles, every
-    gap ≥ spawn_margin — and if none does (probability < 1e-12 with the defaults: the worst box
-    position leaves ~36% of the map to targets) the least-violating candidate. Fixed shapes, no
-    while loop.
+    Agents: uniform in a spawn_box square whose corner is uniform in the map, then clamped to
+    [R_agent, L − R_agent]² where step keeps them (moves only agents drawn within R_agent of a
+    wall); headings uniform in [−π, π), speed v_min. Targets, then obstacles, are placed one
+    after another (static loops over M and O). Each draws `spawn_candidates` candidates at once
+    and keeps the first that satisfies its constraints — targets: ≥ target_spawn_dist from the
+    box, clear of earlier targets; obstacles (radius U[r_min, r_max]): clear of the box, the
+    targets and earlier obstacles, every gap ≥ spawn_margin — and if none does (probability
+    < 1e-12 with the defaults: the worst box position leaves ~36% of the map to targets) the
+    least-violating candidate. Fixed shapes, no while loop.
     """
     c = config
     dt = float_dtype()
@@ -126,6 +131,8 @@ def spawn(key, config) -> dict:
     keys = jax.random.split(key, 3 + m + o)
     box_lo = jax.random.uniform(keys[0], (2,), dt, 0.0, c.map_size - c.spawn_box)
     agent_pos = box_lo + jax.random.uniform(keys[1], (n, 2), dt) * c.spawn_box
+    # The box may touch a wall; unicycle_step keeps agents in [r, L − r], so start them there too.
+    agent_pos = jnp.clip(agent_pos, c.agent_radius, c.map_size - c.agent_radius)
     heading = jax.random.uniform(keys[2], (n,), dt, -jnp.pi, jnp.pi)
     rt = c.target_radius
     targets = []

@@ -48,16 +48,24 @@ def collision_reward(agent_pos, neighbors, mask, radius=1.0, floor=0.2):
     return -jnp.sum(jnp.where(close, 1.0 / jnp.maximum(dist, floor), 0.0), axis=1)
 
 
-def clearance_reward(agent_pos, centers, radii, valid, hit_range=5.0, penalty=5.0):
+CLEARANCE_READINGS = ("continuous", "literal")
+
+
+def clearance_reward(
+    agent_pos, centers, radii, valid, hit_range=5.0, penalty=5.0, reading="continuous"
+):
     """Table 1 "Collision Avoidance Reward with Targets/Obstacles": for each j in χ (alive targets
-    and obstacles), with D = |p_i − c_j| (centre distance) and R_j the radius of j,
+    and obstacles), with D = |p_i − c_j| (centre distance), R_j the radius of j and the zone
+    R_j ≤ D ≤ (R_hit + R_j)/2 (extracted as "5 j R hit + R j 2 D R hit R j , D ∈ [R j,
+    (R hit + R j)/2] ; 5 , D ∈ [0, R j]": minus signs, Σ and the fraction bar are lost):
 
-        f_j = −5·((R_hit + R_j)/2 − D) / (R_hit − R_j)   for R_j ≤ D ≤ (R_hit + R_j)/2,
-        f_j = −5                                           for 0 ≤ D < R_j,
-        f_j = 0                                            otherwise;   r_clear = Σ_j f_j.
+        reading="continuous" (default):  f_j = −5·(R_hit + R_j − 2D)/(R_hit − R_j) in the zone,
+            linear from −5 at the surface to 0 at the zone's edge, meeting the −5 inside the body;
+        reading="literal":  f_j = −5·((R_hit + R_j)/2 − D)/(R_hit − R_j) in the zone, the "2"
+            dividing R_hit + R_j as in the interval: −2.5 at the surface, jumping to −5 inside;
 
-    Read literally (the one "2" divides R_hit + R_j, the zone's outer edge): the penalty grows
-    linearly from 0 at the zone's edge to −2.5 at the surface and jumps to −5 inside the body.
+    f_j = −5 for 0 ≤ D < R_j and 0 beyond the zone in both; r_clear = Σ_j f_j. The text cannot
+    tell "R_hit + R_j − 2D" from "(R_hit + R_j)/2 − D"; only the continuous one joins the −5 piece.
 
     agent_pos: f[N, 2], centers: f[X, 2], radii: f[X], valid: bool[X] -> f[N]
     """
@@ -65,7 +73,13 @@ def clearance_reward(agent_pos, centers, radii, valid, hit_range=5.0, penalty=5.
     dist = jnp.sqrt(jnp.sum(delta * delta, axis=-1))  # [N, X]
     outer = (hit_range + radii) / 2
     # R_j ≥ R_hit leaves an empty zone; the floor only keeps the division finite there.
-    ramp = -penalty * (outer - dist) / jnp.maximum(hit_range - radii, 1e-6)
+    width = jnp.maximum(hit_range - radii, 1e-6)
+    if reading == "continuous":
+        ramp = -penalty * 2 * (outer - dist) / width
+    elif reading == "literal":
+        ramp = -penalty * (outer - dist) / width
+    else:
+        raise ValueError(f"clearance reading {reading!r}; valid: {', '.join(CLEARANCE_READINGS)}")
     f = jnp.where(dist < radii, -penalty, jnp.where(dist <= outer, ramp, 0.0))
     return jnp.sum(jnp.where(valid[None, :], f, 0.0), axis=1)
 
@@ -78,8 +92,11 @@ def hit_reward(outcome, hit_target, agent_pos, target_pos, assignment, demand, s
     for an agent whose shot hit target_i; T(k) = the agents assigned to k, θazi_j = the azimuth
     of agent j seen from target k. (Extracted as "2 j 1 cos θazi_i θazi_j N_d target_j 1": "2 Σ_j",
     "(1 − cos(·))" and "N_d − 1"; the subscript "target_j" is read as target_i, the table's own
-    legend defines only target_i and T_target_i.) Evenly spread attackers earn ≈ 2 per hit, a
-    shooter alone or in line with all its peers earns 0. N_d = 1 uses the divisor 1.
+    legend defines only target_i and T_target_i.) One term per other member of T_k, so the scale
+    grows with n_k = |T_k|: ≈ 2·(n_k − 1)/(N_d − 1) per hit for independent uniform azimuths,
+    exactly 2·n_k/(N_d − 1) for n_k members spread evenly; a shooter alone or in line with all its
+    peers earns 0. A shooter hitting an authorised target it is not assigned to is paid too, over
+    all n_k members of T_k. N_d = 1 uses the divisor 1.
     Computed as (n_k − [i∈T_k]) − u_i·(S_k − [i∈T_k]·u_i) with u the unit azimuth vectors and
     S_k their sum over T_k: O(N·M) instead of O(N²), and exactly 0 for a shooter alone.
 

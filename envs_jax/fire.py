@@ -18,7 +18,10 @@ def ray_circle_entry(origin, direction, length, center, radius, valid):
     """Distance along each ray to the first point of each circle, inf where it is not reached.
 
     origin: f[N, 2], direction: f[N, 2] (unit), length: scalar, center: f[C, 2], radius: f[C] or
-    scalar, valid: bool[N, C] -> f[N, C]. A ray that starts inside a circle meets it at 0.
+    scalar, valid: bool[N, C] -> f[N, C]. A ray that starts inside a circle (|o − c| < r) meets
+    it at 0 only if it points into it, u·(c − o) > 0; pointing away (or from the very centre) it
+    leaves the circle without hitting it. A ray starting on the rim is the ordinary case: it
+    meets the circle at 0 if it points inwards or grazes it, not if it points outwards.
     Solves |o + s·u − c|² = r² for the smaller root s ≥ 0 (u unit, so the quadratic is monic).
     """
     # Per-component arithmetic (no [N, C, 2] intermediate reduced over a size-2 axis) lets XLA
@@ -28,7 +31,7 @@ def ray_circle_entry(origin, direction, length, center, radius, valid):
     b = fx * direction[:, 0, None] + fy * direction[:, 1, None]  # f·u
     c = fx * fx + fy * fy - jnp.asarray(radius) ** 2  # |f|² − r²
     disc = b * b - c
-    inside = c <= 0
+    inside = (c < 0) & (b < 0)  # b = −u·(c − o): the ray points into the circle
     # sqrt of a clipped discriminant keeps the gradient-free path NaN-free where there is no root.
     s = -b - jnp.sqrt(jnp.maximum(disc, 0.0))
     reached = inside | ((disc >= 0) & (s >= 0) & (s <= length))
