@@ -28,7 +28,15 @@ SMALL = dict(
     target_accel_std=0.0,
 )
 ENV = envs_jax.make("engagement", **SMALL)
-STEP = jax.jit(ENV.step)
+STEP_TRACES = []  # one entry per trace of STEP (a Python side effect runs only while tracing)
+
+
+def _counted_step(key, state, act):
+    STEP_TRACES.append(1)
+    return ENV.step(key, state, act)
+
+
+STEP = jax.jit(_counted_step)
 RESET = jax.jit(ENV.reset)
 FAR = [(40.0, 5.0 + 6 * i) for i in range(6)]  # parking spots: > R_com apart, far from the action
 
@@ -104,6 +112,12 @@ def test_default_attributes_match_the_paper():
         ({"v_min": 12.0}, ["v_min"]),
         ({"num_agent": 5}, ["num_agent", "num_agents"]),
         ({"mission": 1}, ["mission", "bool"]),
+        ({"buffer_boundary": 0.0}, ["buffer_boundary", "> 0"]),
+        ({"buffer_obstacle": 0.0}, ["buffer_obstacle"]),
+        ({"buffer_uav": -1.0}, ["buffer_uav"]),
+        ({"buffer_uav": float("nan")}, ["buffer_uav"]),
+        ({"collision_floor": 0.0}, ["collision_floor", "> 0"]),
+        ({"clearance_reading": "exact"}, ["clearance_reading", "continuous", "literal"]),
     ],
 )
 def test_config_errors_are_one_line(overrides, words):
@@ -115,7 +129,7 @@ def test_config_errors_are_one_line(overrides, words):
         assert w in msg, (w, msg)
 
 
-def test_step_outputs_shapes_and_reward_is_the_sum_of_terms():
+def test_step_outputs_shapes_and_the_stored_graph():
     obs, s = RESET(KEY)
     assert obs.shape == (6, ENV.obs_dim) and obs.dtype == jnp.float32
     assert ENV.obs_dim == 65
@@ -133,9 +147,35 @@ def test_step_outputs_shapes_and_reward_is_the_sum_of_terms():
     np.testing.assert_array_equal(s2.neighbors, nb2)
     np.testing.assert_array_equal(s2.neighbor_mask, mask2)
     np.testing.assert_array_equal(s.neighbors, nb)
-    total = sum(info[k] for k in REWARD_TERMS)
-    np.testing.assert_allclose(r, total, rtol=1e-6, atol=1e-6)
     assert int(s2.t) == 1
+
+
+def test_reward_terms_and_total_by_hand():
+    # Agent 0 at (10, 10) fires along +x at target 0 (16, 10; surface 4.5 m away): a hit. Agent 2,
+    # also assigned to target 0, flies at it from the other side; agent 3 fires at nothing. An
+    # obstacle (r 1) stands 2.5 m from agent 0's post-step position (10.25, 10).
+    assignment = jnp.array([0, -1, 0, -1, -1, -1])
+    s = make_state(
+        agents={0: (10.0, 10.0), 2: (26.0, 10.0)},
+        heading=[0.0, 0, math.pi, 0, 0, 0],
+        targets=[(16.0, 10.0), (15.0, 45.0)],
+        assignment=assignment,
+    )
+    s = s.replace(obstacle_pos=jnp.array([[10.25, 12.5], [45.0, 38.0]]))
+    _, _, r, _, info = STEP(KEY, s, action([2, 1, 1, 2, 1, 1], [0.0] * 6))
+    assert info["fire_outcome"].tolist() == [HIT, NO_FIRE, NO_FIRE, MISS, NO_FIRE, NO_FIRE]
+    want = {
+        "r_orientation": [0.2, 0, 0.2, 0, 0, 0],  # both head straight at the target
+        "r_approach": [-0.5 * 5.75, 0, -0.5 * 9.75, 0, 0, 0],
+        # continuous reading, obstacle zone [1, 3]: −5·(5 + 1 − 2·2.5)/(5 − 1)
+        "r_clearance": [-1.25, 0, 0, 0, 0, 0],
+        # T_0 = {0, 2} at azimuths π and 0 seen from the target: 2·(1 − cos π)/(N_d − 1 = 2)
+        "r_hit": [2.0, 0, 0, 0, 0, 0],
+        "r_miss": [0, 0, 0, -2.0, 0, 0],
+    }
+    for k in REWARD_TERMS:
+        np.testing.assert_allclose(info[k], want.get(k, [0.0] * 6), atol=1e-5, err_msg=k)
+    np.testing.assert_allclose(r, [0.2 - 2.875 - 1.25 + 2, 0, 0.2 - 4.875, -2, 0, 0], atol=1e-5)
 
 
 def test_float64_end_to_end_under_x64():
@@ -151,15 +191,26 @@ def test_float64_end_to_end_under_x64():
     assert jnp.zeros(()).dtype == jnp.float32
 
 
-def test_no_recompilation_when_targets_die():
-    _, s = RESET(KEY)
-    one_dead = s.replace(target_alive=jnp.array([False, True]), target_hp=jnp.array([0, 2]))
-    all_dead = s.replace(target_alive=jnp.array([False, False]), target_hp=jnp.array([0, 0]))
-    before = STEP._cache_size()
-    for state in (s, one_dead, all_dead):
-        out = STEP(KEY, state, ENV.sample_action(KEY))
-        assert out[0].shape == (6, 65) and out[1].target_pos.shape == (2, 2)
-    assert STEP._cache_size() == before == 1
+def test_no_retrace_when_targets_die():
+    # Feeding step's own output back in, across both destructions and past the end, must reuse
+    # the one trace: the state keeps its shapes, dtypes and weak types when targets die.
+    s, fire = _kill_target_0(ENV)
+    s = s.replace(target_hp=jnp.array([1, 1]), target_pos=jnp.array([[13.0, 10.0], [10.0, 13.0]]))
+    s = ENV.with_graph(s)
+    STEP(KEY, s, fire)  # traced here at the latest
+    before = len(STEP_TRACES)
+    _, s, *_ = STEP(KEY, s, fire)
+    assert s.target_alive.tolist() == [False, True]
+    s = ENV.with_graph(
+        s.replace(
+            agent_pos=s.agent_pos.at[0].set((10.0, 10.0)),
+            agent_heading=s.agent_heading.at[0].set(math.pi / 2),
+        )
+    )
+    _, s, _, _, info = STEP(KEY, s, fire)
+    assert s.target_alive.tolist() == [False, False] and bool(info["terminated"])
+    STEP(KEY, s, ENV.sample_action(KEY))
+    assert len(STEP_TRACES) == before
 
 
 # KINEMATICS (Eq. 9-10) ---------------------------------------------------------------------------
@@ -242,9 +293,30 @@ def test_ray_circle_entry_matches_dense_sampling():
     pts = origin[:, None, None, :] + s[None, :, None, None] * direction[:, None, None, :]
     inside = np.linalg.norm(pts - center[None, None], axis=-1) <= radius[None, None]  # [n, S, c]
     first = np.where(inside.any(1), s[np.argmax(inside, axis=1)], np.inf)
+    # a ray starting inside a circle meets it only if it points into it: u·(c − o) > 0
+    into = np.einsum("nk,nck->nc", direction, center[None] - origin[:, None]) > 0
+    starts_in = np.linalg.norm(origin[:, None] - center[None], axis=-1) < radius[None]
+    assert starts_in.sum() >= 5 and (starts_in & into).any() and (starts_in & ~into).any()
+    first = np.where(starts_in & ~into, np.inf, first)
     assert np.array_equal(np.isfinite(got), np.isfinite(first))
     fin = np.isfinite(got)
     np.testing.assert_allclose(got[fin], first[fin], atol=5 / 4000 + 1e-5)
+
+
+def test_a_ray_from_inside_a_circle_hits_it_only_pointing_in():
+    # unit circle at the origin; rays from inside (aiming in, out), the centre, the rim (in, out)
+    o = jnp.array([[0.5, 0.0], [0.5, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    ang = jnp.array([math.pi, 0.0, 0.3, math.pi, 0.0])
+    u = jnp.stack([jnp.cos(ang), jnp.sin(ang)], axis=-1)
+    got = ray_circle_entry(o, u, 5.0, jnp.zeros((1, 2)), 1.0, jnp.ones((5, 1), bool))[:, 0]
+    assert got.tolist() == [0.0, math.inf, math.inf, 0.0, math.inf]
+    # in the env: agent 0 stands 1 m from target 0's centre (inside R_task = 1.5), aiming away
+    # (a miss: nothing else on the ray) or at it (a hit)
+    for heading, want in ((0.0, MISS), (math.pi, HIT)):
+        s = make_state(agents={0: (21.0, 20.0)}, heading=[heading] + [0] * 5,
+                       targets=[(20.0, 20.0), (30.0, 40.0)])  # fmt: skip
+        _, _, _, _, info = STEP(KEY, s, fire_only(0))
+        assert int(info["fire_outcome"][0]) == want
 
 
 @pytest.mark.parametrize(
@@ -306,7 +378,7 @@ def test_hp_never_negative_and_a_dead_target_is_ignored():
     assert info["fire_outcome"][:3].tolist() == [MISS] * 3 and s4.target_hp.tolist() == [3, 0]
 
 
-# REALLOCATION (Algorithm 2) AND MISSION ----------------------------------------------------------
+# REALLOCATION (Algorithm 2; the mission rally: test_engagement_motion.py) ---------------------
 
 
 def _kill_target_0(env):
@@ -340,26 +412,6 @@ def test_no_reallocation_without_a_destruction():
     s = make_state(assignment=jnp.array([0, 0, 0, 1, 0, 0]))
     _, s2, _, _, info = STEP(KEY, s, TURN0)
     assert not bool(info["reallocated"]) and s2.assignment.tolist() == [0, 0, 0, 1, 0, 0]
-
-
-def test_mission_rally_ignores_actions_then_resumes():
-    env = envs_jax.make("engagement", **SMALL, mission=True, rally_steps=3)
-    step = jax.jit(env.step)
-    s, fire = _kill_target_0(env)
-    _, s, _, _, info = step(KEY, s, fire)
-    assert bool(info["reallocated"]) and not bool(info["rally"]) and int(s.rally_left) == 3
-    other = action([0] * 6, [20.0] * 6)
-    rally = []
-    for t in range(5):
-        k = jax.random.fold_in(KEY, t)
-        out_a, out_b = step(k, s, fire), step(k, s, other)
-        rally.append(bool(out_a[4]["rally"]))
-        same = np.allclose(out_a[1].agent_pos, out_b[1].agent_pos)
-        assert same == rally[-1]  # during the rally the given action does not matter
-        if rally[-1]:
-            assert np.all(np.asarray(out_a[4]["fire_outcome"]) == NO_FIRE)
-        s = out_a[1]
-    assert rally == [True, True, True, False, False]
 
 
 def test_terminated_state_keeps_stepping_finitely():
@@ -408,23 +460,47 @@ def test_collision_reward_by_hand():
 
 
 def test_clearance_reward_by_hand():
-    # obstacle radius 2 at (30, 30): zone [2, 3.5]; post-step agent distances 3, 1, 4
-    agents = {0: (32.75, 30.0), 1: (30.75, 30.0), 2: (33.75, 30.0)}
+    # obstacle radius 2 at (30, 30): zone [2, 3.5]; post-step agent distances 3, 1, 4, 2
+    agents = {0: (32.75, 30.0), 1: (30.75, 30.0), 2: (33.75, 30.0), 3: (31.75, 30.0)}
     s = make_state(agents=agents)
     s = s.replace(
         obstacle_pos=jnp.array([[30.0, 30.0], [45, 38]]), obstacle_radius=jnp.array([2.0, 1.0])
     )
     _, _, _, _, info = STEP(KEY, s, TURN0)
-    np.testing.assert_allclose(info["r_clearance"][:3], [-5 * 0.5 / 3, -5.0, 0.0], atol=1e-5)
-    # an alive target counts (R_j = 1.5, zone [1.5, 3.25]), a dead one does not
-    pos = jnp.array([[2.5, 0.0]])
+    # default reading, continuous: −5·(R_hit + R_j − 2D)/(R_hit − R_j) = −5·(7 − 2D)/3
+    np.testing.assert_allclose(info["r_clearance"][:4], [-5 / 3, -5.0, 0.0, -5.0], atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "reading, want",
+    [
+        # R_j = 1.5, R_hit = 5: zone [1.5, 3.25]; D = 1.49 (inside), 1.5 (surface), 2.5, 3.25, 3.3
+        ("continuous", [-5.0, -5.0, -5 * 1.5 / 3.5, 0.0, 0.0]),  # −5·(6.5 − 2D)/3.5
+        ("literal", [-5.0, -2.5, -5 * 0.75 / 3.5, 0.0, 0.0]),  # −5·(3.25 − D)/3.5
+    ],
+)
+def test_clearance_readings_by_hand(reading, want):
+    env = envs_jax.make("engagement", **SMALL, clearance_reading=reading)
+    pos = jnp.array([[1.49, 0.0], [1.5, 0.0], [2.5, 0.0], [3.25, 0.0], [3.3, 0.0]])
     centers, radii = jnp.array([[0.0, 0.0]]), jnp.array([1.5])
-    got = rw.clearance_reward(pos, centers, radii, jnp.array([True]))
-    assert float(got[0]) == pytest.approx(-5 * 0.75 / 3.5)
-    assert float(rw.clearance_reward(pos, centers, radii, jnp.array([False]))[0]) == 0.0
+
+    @jax.jit  # one small compile (eager ops would compile one by one)
+    def clearance(s):
+        alive, dead = (rw.clearance_reward(pos, centers, radii, jnp.array([v]), reading=reading)
+                       for v in (True, False))  # fmt: skip
+        in_env = env._motion_rewards(s, s.neighbors, s.neighbor_mask)["r_clearance"]
+        return alive, dead, in_env
+
+    # in the env: agent 0 on target 0's surface (D = 1.5)
+    s = make_state(agents={0: (21.5, 20.0)}, targets=[(20.0, 20.0), (30.0, 40.0)])
+    alive, dead, in_env = clearance(s)
+    np.testing.assert_allclose(alive, want, atol=1e-5)
+    np.testing.assert_array_equal(dead, 0.0)  # a dead target does not count
+    assert float(in_env[0]) == pytest.approx(want[1], abs=1e-5)  # the env passes its setting on
 
 
-def test_hit_and_coordinated_rewards_by_hand():
+@pytest.mark.parametrize("hp", [3, 1])  # 3: exactly killed; 1: overkill, every hit still paid
+def test_hit_and_coordinated_rewards_by_hand(hp):
     # three attackers of target 0 (N_d = 3) at azimuths 0, π/2, π, 2 m out, all firing inwards.
     agents = {0: (22.0, 20.0), 1: (20.0, 22.0), 2: (18.0, 20.0)}
     heading = [math.pi, -math.pi / 2, 0.0, 0, 0, 0]
@@ -433,9 +509,11 @@ def test_hit_and_coordinated_rewards_by_hand():
         heading=heading,
         targets=[(20.0, 20.0), (30.0, 40.0)],
         assignment=jnp.array([0, 0, 0, 1, 1, 1]),
+        target_hp=jnp.array([hp, 2]),
     )
     _, s2, _, _, info = STEP(KEY, s, action([2, 2, 2, 1, 1, 1], [0.0] * 6))
-    assert info["fire_outcome"][:3].tolist() == [HIT] * 3 and s2.target_hp[0] == 0
+    assert info["fire_outcome"][:3].tolist() == [HIT] * 3 and s2.target_hp.tolist() == [0, 2]
+    assert int(info["targets_destroyed"]) == 1 and bool(info["reallocated"])
     # r_hit = 2·Σ_j (1 − cos(θ_i − θ_j)) / (N_d − 1): agent 0: (1 + 2)·2/2 = 3; agent 1: 2
     np.testing.assert_allclose(info["r_hit"], [3.0, 2.0, 3.0, 0, 0, 0], atol=1e-5)
     # neighbours within R_com = 3: 0–1 and 1–2 (2.83 m), not 0–2 (4 m); 2/N_d per hitting one
@@ -462,6 +540,22 @@ def test_hit_reward_is_zero_for_a_lone_attacker_and_pays_only_hits():
     own = rw.coordinated_reward(jnp.array([HIT, MISS, MISS]), rh, jnp.array([0, -1, -1]),
                                 jnp.array([0, 1, -1]), jnp.array([4, 5]), nb, mask)  # fmt: skip
     np.testing.assert_allclose(own, [0.5, 0.0, 0.0])
+
+
+def test_hit_reward_scales_with_n_k_not_n_d_and_pays_unassigned_shooters():
+    # target 0 at (0, 0), N_d = 3, n_0 = 4 members at azimuths 0, π/2, π, 3π/2 (2 m out);
+    # target 1 at (10, 0), N_d = 5, n_1 = 2 members at azimuths 0, π/2; agent 6 (assigned to the
+    # far target 2) hits target 1 from azimuth π.
+    pos = jnp.array([[2.0, 0], [0, 2], [-2, 0], [0, -2], [12, 0], [10, 2], [8, 0]])
+    targets = jnp.array([[0.0, 0.0], [10.0, 0.0], [40.0, 40.0]])
+    assignment = jnp.array([0, 0, 0, 0, 1, 1, 2])
+    outcome = jnp.array([HIT, MISS, MISS, MISS, HIT, MISS, HIT])
+    hit_target = jnp.array([0, -1, -1, -1, 1, -1, 1])
+    r = jax.jit(rw.hit_reward)(outcome, hit_target, pos, targets, assignment, jnp.array([3, 5, 2]))
+    # agent 0: 2·[(1 − 0) + (1 + 1) + (1 − 0)]/(3 − 1) = 4 = 2·n_0/(N_d − 1), not ≈ 2
+    # agent 4: 2·(1 − cos π/2)/(5 − 1) = 0.5
+    # agent 6, not in T_1: 2·[(1 − cos π) + (1 − cos π/2)]/(5 − 1) = 1.5
+    np.testing.assert_allclose(r, [4.0, 0, 0, 0, 0.5, 0, 1.5], atol=1e-6)
 
 
 # OBSERVATION -------------------------------------------------------------------------------------
