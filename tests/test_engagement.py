@@ -308,7 +308,7 @@ def test_a_ray_from_inside_a_circle_hits_it_only_pointing_in():
     o = jnp.array([[0.5, 0.0], [0.5, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
     ang = jnp.array([math.pi, 0.0, 0.3, math.pi, 0.0])
     u = jnp.stack([jnp.cos(ang), jnp.sin(ang)], axis=-1)
-    got = ray_circle_entry(o, u, 5.0, jnp.zeros((1, 2)), 1.0, jnp.ones((5, 1), bool))[:, 0]
+    got = jax.jit(ray_circle_entry)(o, u, 5.0, jnp.zeros((1, 2)), 1.0, jnp.ones((5, 1), bool))[:, 0]
     assert got.tolist() == [0.0, math.inf, math.inf, 0.0, math.inf]
     # in the env: agent 0 stands 1 m from target 0's centre (inside R_task = 1.5), aiming away
     # (a miss: nothing else on the ray) or at it (a hit)
