@@ -12,6 +12,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 
@@ -84,7 +85,8 @@ class Environment:
 
     Attributes every env exposes (SPEC §3): num_agents, obs_dim, num_kinds, param_low, param_high,
     max_steps, num_neighbors, kind_names, and kind_has_param (bool[num_kinds]: False for kinds
-    that ignore their parameter, e.g. spread's no_action; DQN discretises only the others).
+    that ignore their parameter, e.g. spread's no_action; DQN discretises only the others) and
+    noop_param (f[num_kinds]: the parameter at which kind k does nothing, NaN where it always acts).
     """
 
     name: str
@@ -102,6 +104,12 @@ class Environment:
     @property
     def max_steps(self) -> int:
         return self.config.max_steps
+
+    @property
+    def noop_param(self) -> np.ndarray:
+        """Where kind k with this parameter (any, for a kind without one) leaves the world as doing
+        nothing would; every such no-op has the same effect, so DQN keeps only one of them."""
+        return np.full(self.num_kinds, np.nan, np.float32)
 
     def reset(self, key: jax.Array):  # -> (obs, state)
         raise NotImplementedError

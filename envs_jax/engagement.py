@@ -189,6 +189,10 @@ class Engagement(Environment):
     def kind_has_param(self) -> np.ndarray:
         return np.array([True, True, True])
 
+    @property
+    def noop_param(self) -> np.ndarray:
+        return np.array([0.0, 0.0, np.nan], np.float32)  # accelerate 0 = turn 0; a fire always acts
+
     # RESET
     def reset(self, key: jax.Array):
         c = self.config

@@ -113,6 +113,10 @@ class Spread(Environment):
     def kind_has_param(self) -> np.ndarray:
         return np.array([False, True, True, True, True])
 
+    @property
+    def noop_param(self) -> np.ndarray:
+        return np.zeros(self.num_kinds, np.float32)  # no_action, and a move of magnitude 0
+
     # dynamics
     def reset(self, key: jax.Array):
         c = self.config

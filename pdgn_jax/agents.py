@@ -217,15 +217,24 @@ class DQNState:
 
 
 def discrete_actions(env, bins: int) -> tuple[np.ndarray, np.ndarray]:
-    """DQN's action set: (kind i32[A], param f32[A]). Each kind with a parameter gets `bins`
-    evenly spaced values over its range (ends included); a kind without one appears once."""
-    kinds, params = [], []
+    """DQN's action set: (kind i32[A], param f32[A]), one action per distinct effect. Each kind
+    with a parameter gets `bins` evenly spaced values over its range (ends included); a kind
+    without one appears once. The env's no-ops (`noop_param`: spread's no_action and its moves of
+    magnitude 0, engagement's accelerate 0 and turn 0) all do the same thing: the first is kept."""
+    noop = np.asarray(env.noop_param, np.float64)
+    kinds, params, have_noop = [], [], False
     for k in range(env.num_kinds):
-        values = np.linspace(env.param_low[k], env.param_high[k], bins)
-        if not env.kind_has_param[k]:
-            values = values[:1]
-        kinds += [k] * len(values)
-        params += list(values)
+        low, high = float(env.param_low[k]), float(env.param_high[k])
+        values = np.linspace(low, high, bins) if env.kind_has_param[k] else np.array([low])
+        for v in values:
+            # linspace may miss the no-op by rounding; a grid step is ≥ range / (bins − 1)
+            close = abs(v - noop[k]) <= 1e-6 * (high - low)
+            is_noop = not np.isnan(noop[k]) and (close or not env.kind_has_param[k])
+            if is_noop and have_noop:
+                continue
+            have_noop |= is_noop
+            kinds.append(k)
+            params.append(v)
     return np.asarray(kinds, np.int32), np.asarray(params, np.float32)
 
 
