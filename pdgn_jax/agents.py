@@ -42,7 +42,7 @@ def _explore(key, epsilon, greedy_kind, greedy_x, num_kinds, low, high):
     k_event, k_kind, k_param = jax.random.split(key, 3)
     n = greedy_kind.shape[0]
     event = jax.random.uniform(k_event, (n,)) < epsilon
-    kind = jnp.where(event, jax.random.randint(k_kind, (n,), 0, num_kinds), greedy_kind)
+    kind = jnp.where(event, jax.random.randint(k_kind, (n,), 0, num_kinds, jnp.int32), greedy_kind)
     x = jnp.where(
         event[:, None],
         jax.random.uniform(k_param, greedy_x.shape, greedy_x.dtype, low, high),
@@ -85,6 +85,9 @@ class ParamAgent:
         self.critic = Critic(env.num_kinds, config.critic_hidden, config.multipass)
         critic_lr, actor_lr = step_sizes(config)
         self.critic_opt, self.actor_opt = optimizer(config, critic_lr), optimizer(config, actor_lr)
+        # TRR is a term of the loss only with λ > 0 and attention to regularise; otherwise it is
+        # neither computed nor logged as a number (NaN), so P-DGN-R shows no fake zero loss.
+        self.uses_trr = config.trr_weight != 0.0 and config.relation_kernels > 0
 
     # shapes of one graph, for init
     def _dummy(self):
@@ -167,8 +170,8 @@ class ParamAgent:
         objective = actor_objective(
             self.q_values(jax.lax.stop_gradient(critic_params), batch.obs, x)
         )
-        if c.trr_weight == 0.0:
-            return objective, (objective, jnp.zeros(()))
+        if not self.uses_trr:
+            return objective, (objective, jnp.full((), NO_LOSS, objective.dtype))
 
         target = self.parameters(trr_params, batch.next_obs, *graph)[1]  # G(o′, C_t), fixed
         _, valid = neighbourhood(*graph)
@@ -204,7 +207,6 @@ class ParamAgent:
             critic_target=soft_update(state.critic_target, state.critic, tau),
             steps=state.steps + 1,
         )
-        trr = trr if self.config.relation_kernels > 0 else NO_LOSS
         return state, _losses(c_loss, a_loss, trr)
 
 
@@ -269,7 +271,7 @@ class DQNAgent:
             n = action.shape[0]
             event = jax.random.uniform(k_event, (n,)) < epsilon
             action = jnp.where(
-                event, jax.random.randint(k_action, (n,), 0, self.num_actions), action
+                event, jax.random.randint(k_action, (n,), 0, self.num_actions, jnp.int32), action
             )
         return self.to_hybrid(action), action
 

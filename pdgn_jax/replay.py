@@ -55,10 +55,11 @@ def add(buffer: ReplayBuffer, batch: Transition, valid: jax.Array) -> ReplayBuff
     wrapping around; invalid ones (steps after an episode terminated) are dropped."""
     cap = buffer.capacity
     valid = valid.astype(jnp.int32)
-    offset = jnp.cumsum(valid) - valid  # rank of each valid step among the valid ones
+    # int32 counters also under x64, where sums of int32 default to int64
+    offset = jnp.cumsum(valid, dtype=jnp.int32) - valid  # rank of each valid step among the valid
     slots = (buffer.position + offset) % cap
     slots = jnp.where(valid > 0, slots, cap)  # out of range -> dropped by mode="drop"
-    count = jnp.sum(valid)
+    count = jnp.sum(valid, dtype=jnp.int32)
     # More valid steps than slots: keep only the last `cap` so the newest data wins.
     slots = jnp.where(offset >= count - cap, slots, cap)
     data = jax.tree.map(lambda d, x: d.at[slots].set(x, mode="drop"), buffer.data, batch)

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from envs_jax.core import float_dtype
 from pdgn_jax.agents import make_agent
 from pdgn_jax.config import TrainConfig, make_env
 from pdgn_jax.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
@@ -73,16 +74,18 @@ class Trainer:
 
     # SHAPES
     def example_transition(self) -> Transition:
-        env, n = self.env, self.env.num_agents
+        """The replay stores the env's float dtype: float64 under `jax_enable_x64` (SPEC §3:
+        observations and rewards are float64 end to end), never a silent downcast."""
+        env, n, f = self.env, self.env.num_agents, float_dtype()
         return Transition(
-            obs=jnp.zeros((n, env.obs_dim), jnp.float32),
+            obs=jnp.zeros((n, env.obs_dim), f),
             action=jnp.zeros((n,), jnp.int32),
             kind=jnp.zeros((n,), jnp.int32),
-            param=jnp.zeros((n, env.num_kinds), jnp.float32),
+            param=jnp.zeros((n, env.num_kinds), f),
             neighbors=jnp.zeros((n, env.num_neighbors), jnp.int32),
             neighbor_mask=jnp.zeros((n, env.num_neighbors), bool),
-            reward=jnp.zeros((n,), jnp.float32),
-            next_obs=jnp.zeros((n, env.obs_dim), jnp.float32),
+            reward=jnp.zeros((n,), f),
+            next_obs=jnp.zeros((n, env.obs_dim), f),
             terminal=jnp.zeros((), bool),
         )
 
@@ -110,12 +113,16 @@ class Trainer:
 
     # COLLECT
     def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool, record: bool = False):
-        """One episode of `max_steps` steps. Steps after a true termination are marked invalid
-        (fixed shapes); o′ is the observation the step returned, before any reset.
+        """One episode of `max_steps` steps; o′ is the observation the step returned, before any
+        reset. A step is `valid` (a transition to learn from) if it came before a true
+        termination (fixed shapes) and was the agents' own: an env that drives some steps itself
+        (engagement's mission rally, `info["rally"]`) ignored the action there, so those steps are
+        not valid, though their rewards count in the episode reward.
 
         -> (transitions with leading [T], valid bool[T], episode reward = mean over agents of the
-        undiscounted return); with `record`, also a dict of the env states before and after each
-        step, `done` and the env's `info` (leading [T]), for rendering.
+        undiscounted return of the steps before a termination); with `record`, also a dict of the
+        env states before and after each step, `alive` (bool[T], the steps before a
+        termination), `done` and the env's `info` (leading [T]), for rendering.
         """
         env = self.env
         k_reset, k_steps = jax.random.split(key)
@@ -140,14 +147,21 @@ class Trainer:
                 next_obs=next_obs,
                 terminal=info["terminated"],
             )
-            extra = {"state": state, "next_state": env_state, "done": done, "info": info}
+            valid = alive & ~info.get("rally", jnp.zeros((), bool))
+            extra = {
+                "state": state,
+                "next_state": env_state,
+                "alive": alive,
+                "done": done,
+                "info": info,
+            }
             carry = (env_state, next_obs, info["neighbors"], info["neighbor_mask"], alive & ~done)
-            return carry, (transition, alive, extra if record else None)
+            return carry, (transition, valid, alive, extra if record else None)
 
         init = (env_state, obs, neighbors, mask, jnp.ones((), bool))
         keys = jax.random.split(k_steps, env.max_steps)
-        _, (traj, valid, extra) = jax.lax.scan(step, init, keys)
-        returns = jnp.sum(traj.reward * valid[:, None], axis=0)
+        _, (traj, valid, alive, extra) = jax.lax.scan(step, init, keys)
+        returns = jnp.sum(traj.reward * alive[:, None], axis=0)
         if record:
             return traj, valid, jnp.mean(returns), extra
         return traj, valid, jnp.mean(returns)
@@ -180,7 +194,7 @@ class Trainer:
         c = self.config
         key, k_collect, k_learn, k_eval = jax.random.split(seed.key, 4)
         eps = epsilon_schedule(c, episode)
-        nan = jnp.full((), jnp.nan, jnp.float32)
+        nan = jnp.full((), jnp.nan, jnp.float32)  # metrics are logged as float32, even under x64
         nan_losses = {k: nan for k in METRIC_KEYS[3:]}
         if c.learns:  # COLLECT, then UPDATE past warm-up
             traj, valid, train_reward = self.rollout(seed.agent, k_collect, eps, False)
@@ -195,8 +209,8 @@ class Trainer:
         is_eval = ((episode + 1) % c.eval_every == 0) | (episode == c.episodes - 1)
         test_reward = jax.lax.cond(
             is_eval,
-            lambda: self.evaluate(agent, k_eval),
-            lambda: jnp.full((), jnp.nan, jnp.float32),
+            lambda: self.evaluate(agent, k_eval).astype(jnp.float32),
+            lambda: nan,
         )
         metrics = {
             "train_reward": train_reward.astype(jnp.float32),

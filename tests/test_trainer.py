@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pdgn_jax.config import resolve
+from pdgn_jax.replay import add, init_buffer
 from pdgn_jax.runner import read_rows, run_training
 from pdgn_jax.trainer import Trainer, make_train
 
@@ -33,8 +34,9 @@ def test_same_config_and_seed_give_bitwise_identical_metrics(smoke):
         np.testing.assert_array_equal(a2[key], b2[key])
     for x, y in zip(pa, pb):
         np.testing.assert_array_equal(x, y)
-    # the chunk really trained: past warm-up there are losses
+    # the chunk really trained: past warm-up there are losses, P-DGN's TRR among them
     assert np.isfinite(a2["critic_loss"]).all() and np.isnan(a1["critic_loss"][:2]).all()
+    assert np.isfinite(a2["trr_loss"]).all()
 
 
 def test_seeds_in_one_program_are_independent(smoke):
@@ -123,3 +125,65 @@ def test_learns_the_probe_optimum(algo, multipass, min_reward, max_mean_error):
     kinds, params = greedy_actions(trainer, state, seeds=2)
     assert np.all(kinds == best_kind)
     assert np.mean(np.abs(params[..., best_kind] - best_param)) <= max_mean_error
+
+
+def test_trains_under_x64_with_a_float64_replay():
+    """With jax_enable_x64 on, training runs and the replay holds the env's float64 observations
+    and rewards as they were (no downcast to float32); the metrics stay float32 numbers.
+    P-DGN-R has no TRR term (λ = 0): its trr_loss is NaN past warm-up too, never a 0.0 that
+    reads as a loss (P-DGN's is finite: test_same_config_and_seed_give_bitwise_identical_metrics).
+    One relation kernel keeps the compile short."""
+    with jax.enable_x64(True):
+        config = resolve("probe", "pdgn-r", "smoke", {"n_conv": 1})
+        trainer = Trainer(config)
+        state, metrics = trainer.train_chunk(trainer.init([0]), 3)
+        data = state.seeds.buffer.data
+        assert data.obs.dtype == data.reward.dtype == data.param.dtype == jnp.float64
+        assert data.kind.dtype == data.action.dtype == jnp.int32
+        obs = np.asarray(data.obs[0, : int(state.seeds.buffer.size[0])])
+        assert np.any(obs != obs.astype(np.float32))  # float64 values, not upcast float32 ones
+        metrics = jax.device_get(metrics)
+        assert all(m.dtype == np.float32 for m in metrics.values())
+        past_warmup = slice(config.warmup_episodes, None)
+        assert np.isfinite(metrics["critic_loss"][past_warmup]).all()
+        assert np.isfinite(metrics["actor_loss"][past_warmup]).all()
+        assert np.isnan(metrics["trr_loss"]).all()  # P-DGN-R: no TRR term, before or after
+        assert np.isfinite(metrics["test_reward"][-1]).all()
+    assert jnp.zeros(()).dtype == jnp.float32  # x64 did not leak into later tests
+
+
+# a tiny mission engagement in which uniformly random agents destroy targets within a few steps
+MISSION = {
+    "mission": True,
+    "rally_steps": 3,
+    "num_agents": 4,
+    "num_targets": 2,
+    "target_hp": (1, 1),
+    "demand": (1, 1),
+    "num_obstacles": 0,
+    "map_size": 16.0,
+    "spawn_box": 4.0,
+    "target_spawn_dist": 2.0,
+    "max_steps": 30,
+}
+
+
+def test_mission_rally_steps_are_not_stored_but_their_rewards_count():
+    """During a rally the env drives the agents and ignores their actions: those steps are no
+    transitions to learn from, so the replay never holds them (`Trainer.episode` adds the
+    rollout's valid steps); the episode reward still counts their rewards."""
+    trainer = Trainer(resolve("engagement", "random", "smoke", {}, MISSION))  # cheap to compile
+    agent = trainer.agent.init(jax.random.PRNGKey(0))
+    rollout = jax.jit(lambda k: trainer.rollout(agent, k, 1.0, False, record=True))
+    traj, valid, reward, extra = rollout(jax.random.PRNGKey(0))
+    rally, alive = np.asarray(extra["info"]["rally"]), np.asarray(extra["alive"])
+    rallied = int(np.sum(rally & alive))
+    assert rallied >= 3 and alive.sum() > rallied  # the premise: a rally inside the episode
+    np.testing.assert_array_equal(valid, alive & ~rally)
+    buffer = add(init_buffer(trainer.example_transition(), 64), traj, valid)
+    assert int(buffer.size) == alive.sum() - rallied
+    stored = np.asarray(buffer.data.obs[: int(buffer.size)])
+    np.testing.assert_array_equal(stored, np.asarray(traj.obs)[alive & ~rally])
+    per_step = np.mean(np.asarray(traj.reward), axis=1)
+    np.testing.assert_allclose(reward, per_step[alive].sum(), rtol=1e-5)
+    assert not np.isclose(reward, per_step[alive & ~rally].sum())
