@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdgn_jax.commands.render import record_rollout, restore_agent
+from pdgn_jax.rollout import record_rollout, restore_agent
 from pdgn_jax.runner import load_run_config
 from pdgn_jax.trainer import Trainer
 

@@ -22,8 +22,9 @@ from envs_jax.fire import HIT, NO_FIRE
 from envs_jax.spread import SpreadConfig
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
-from pdgn_jax.commands.render import record, restore_agent
+from pdgn_jax.commands.render import record
 from pdgn_jax.config import resolve
+from pdgn_jax.rollout import restore_agent
 from pdgn_jax.runner import prepare_run_dir
 from pdgn_jax.trainer import Trainer
 
@@ -276,3 +277,27 @@ def test_animation_of_a_hand_made_episode(tmp_path):
     assert frames == [0, 1]
     with Image.open(tmp_path / "e.gif") as im:
         assert im.n_frames == 2 and im.size == (400, 272) and im.info["duration"] == 250
+
+
+def test_library_code_and_benchmarks_import_nothing_from_commands():
+    """Layering: commands/ are thin wrappers; what they share with benchmarks (restoring an agent,
+    recording its rollout) lives below them, in pdgn_jax.rollout."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    files = [
+        p
+        for folder in ("pdgn_jax", "envs_jax", "experiments", "benchmarks")
+        for p in (root / folder).rglob("*.py")
+        if "commands" not in p.parts and p.name != "cli.py"
+    ]
+    assert len(files) > 20
+    offenders = []
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            offenders += [f"{path.name}: {n}" for n in names if n.startswith("pdgn_jax.commands")]
+    assert offenders == []

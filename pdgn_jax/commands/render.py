@@ -2,7 +2,8 @@
 
 The episode is the trainer's evaluation episode (greedy kind, mean parameters, no ε; the same
 key splitting as `Trainer.rollout`), of one seed's restored agent, from the key
-`PRNGKey(--episode-seed)`; it is recorded in one compiled scan, then drawn by `envs_jax.render`.
+`PRNGKey(--episode-seed)`; it is recorded in one compiled scan (`pdgn_jax.rollout`), then drawn by
+`envs_jax.render`.
 A fixed controller (os-scripted) has no parameters to restore: its controller runs as in the run.
 """
 
@@ -70,62 +71,6 @@ def run(args) -> int:
     return 0
 
 
-def restore_agent(run_dir: Path, trainer, seeds: list[int], seed: int):
-    """(agent state of `seed`, checkpoint episode) from the run's latest checkpoint, reading only
-    the agents (not the replay buffers)."""
-    import jax
-
-    from pdgn_jax.checkpoint import Checkpoints
-
-    if not (run_dir / "checkpoints").is_dir():
-        raise UserError(f"{run_dir} has no checkpoints (train it first, or wait for one)")
-    checkpoints = Checkpoints(run_dir, trainer.config.ckpt_keep)
-    try:
-        like = jax.eval_shape(lambda: trainer.init(seeds))
-        agents, episode = checkpoints.restore_agents(like)
-    finally:
-        checkpoints.close()
-    index = seeds.index(seed)
-    return jax.tree.map(lambda x: x[index], agents), episode
-
-
-def record_rollout(trainer, agent_state, key):
-    """The trainer's greedy evaluation episode (`Trainer.rollout`, no ε), recording every state.
-
-    -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
-    neighbors/neighbor_mask (the graph acted on) and next_*, kind, param (clipped, of the chosen
-    kind), reward (mean over agents), done, valid (the steps before a termination, as the trainer
-    counts them), and the env's fire outcome where it reports one; episode_reward is the
-    rollout's own (a scalar)."""
-    import jax
-    import jax.numpy as jnp
-
-    traj, valid, episode_reward, extra = trainer.rollout(agent_state, key, 0.0, True, record=True)
-    from envs_jax import HybridAction
-
-    kind, param = jax.vmap(lambda k, p: trainer.env.clip_action(HybridAction(kind=k, param=p)))(
-        traj.kind, traj.param
-    )
-    info = extra["info"]
-    out = {
-        "state": extra["state"],
-        "next_state": extra["next_state"],
-        "neighbors": traj.neighbors,
-        "neighbor_mask": traj.neighbor_mask,
-        "next_neighbors": info["neighbors"],
-        "next_neighbor_mask": info["neighbor_mask"],
-        "kind": kind,
-        "param": param,
-        "reward": jnp.mean(traj.reward, axis=-1),
-        "done": extra["done"],
-        "valid": valid,
-        "episode_reward": episode_reward,
-    }
-    if "fire_outcome" in info:
-        out["fire_outcome"] = info["fire_outcome"]
-    return out
-
-
 def to_episode(env, recorded, label: str = ""):
     """Cut a `record_rollout` after its valid steps (up to the first `done`) and turn it into a
     numpy `render.Episode`."""
@@ -170,6 +115,7 @@ def record(run_dir: Path, config, seeds: list[int], seed: int, episode_seed: int
     """The `render.Episode` of seed `seed`'s greedy evaluation episode from `episode_seed`."""
     import jax
 
+    from pdgn_jax.rollout import record_rollout, restore_agent
     from pdgn_jax.trainer import Trainer
 
     trainer = Trainer(config)

@@ -1,0 +1,62 @@
+"""A trained agent, played back: restore one seed's agent from a run's checkpoint and record the
+trainer's greedy evaluation episode of it, state by state (used by `pdgn render` and
+benchmarks/policy_kinds.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from envs_jax import HybridAction
+from pdgn_jax.errors import UserError
+
+
+def restore_agent(run_dir: Path, trainer, seeds: list[int], seed: int):
+    """(agent state of `seed`, checkpoint episode) from the run's latest checkpoint, reading only
+    the agents (not the replay buffers)."""
+    from pdgn_jax.checkpoint import Checkpoints
+
+    if not (run_dir / "checkpoints").is_dir():
+        raise UserError(f"{run_dir} has no checkpoints (train it first, or wait for one)")
+    checkpoints = Checkpoints(run_dir, trainer.config.ckpt_keep)
+    try:
+        like = jax.eval_shape(lambda: trainer.init(seeds))
+        agents, episode = checkpoints.restore_agents(like)
+    finally:
+        checkpoints.close()
+    index = seeds.index(seed)
+    return jax.tree.map(lambda x: x[index], agents), episode
+
+
+def record_rollout(trainer, agent_state, key):
+    """The trainer's greedy evaluation episode (`Trainer.rollout`, no ε), recording every state.
+
+    -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
+    neighbors/neighbor_mask (the graph acted on) and next_*, kind, param (clipped, of the chosen
+    kind), reward (mean over agents), done, valid (the steps before a termination, as the trainer
+    counts them in the episode reward; mission rally steps included), and the env's fire outcome
+    where it reports one; episode_reward is the rollout's own (a scalar)."""
+    traj, _, episode_reward, extra = trainer.rollout(agent_state, key, 0.0, True, record=True)
+    kind, param = jax.vmap(lambda k, p: trainer.env.clip_action(HybridAction(kind=k, param=p)))(
+        traj.kind, traj.param
+    )
+    info = extra["info"]
+    out = {
+        "state": extra["state"],
+        "next_state": extra["next_state"],
+        "neighbors": traj.neighbors,
+        "neighbor_mask": traj.neighbor_mask,
+        "next_neighbors": info["neighbors"],
+        "next_neighbor_mask": info["neighbor_mask"],
+        "kind": kind,
+        "param": param,
+        "reward": jnp.mean(traj.reward, axis=-1),
+        "done": extra["done"],
+        "valid": extra["alive"],
+        "episode_reward": episode_reward,
+    }
+    if "fire_outcome" in info:
+        out["fire_outcome"] = info["fire_outcome"]
+    return out
