@@ -7,6 +7,7 @@ An environment is a plain Python object holding a frozen config; its methods are
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from typing import Any
 
@@ -48,6 +49,9 @@ def _check_type(name: str, value: Any, annotation: Any) -> Any:
             return value
     elif annotation is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
+            # NaN or ±inf in a constant poisons every state downstream (e.g. spread dt=inf)
+            if not math.isfinite(value):
+                raise ConfigError(f"{name}={float(value)} must be a finite number")
             return float(value)
     elif annotation is str:
         if isinstance(value, str):

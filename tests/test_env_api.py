@@ -42,6 +42,10 @@ def test_make_applies_overrides_and_exposes_the_contract_attributes():
         ("spread", {"num_agents": True}, ["num_agents", "int"]),
         ("spread", {"local_ratio": "high"}, ["local_ratio", "float"]),
         ("spread", {"local_ratio": 1.5}, ["local_ratio"]),  # well-typed but out of range
+        # non-finite constants are refused for every env (spread dt=inf gave NaN positions)
+        ("spread", {"dt": float("inf")}, ["dt=inf must be a finite number"]),
+        ("spread", {"w_base": float("nan")}, ["w_base=nan must be a finite number"]),
+        ("engagement", {"a_max": float("-inf")}, ["a_max=-inf must be a finite number"]),
     ],
 )
 def test_make_errors_are_one_line_naming_the_choices(name, overrides, words):

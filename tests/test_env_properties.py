@@ -522,13 +522,9 @@ def test_overrides_accept_or_refuse_in_one_line(name, tally):
     tally[f"{name} overrides"] = count
 
 
+# Found by this file: no env refused non-finite float overrides (spread w_base=nan gave NaN
+# rewards, dt=inf NaN positions); envs_jax.core.apply_overrides now refuses them for every config.
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="finding: no env's validate() checks that float overrides are finite (minimal: "
-    "engagement a_max=nan, probe comm_radius=nan, spread agent_size=nan are accepted; spread "
-    "w_base=nan gives NaN rewards, dt=inf NaN positions)",
-)
 @pytest.mark.parametrize("name", envs_jax.names())
 def test_non_finite_float_overrides_are_refused(name, tally):
     floats = sorted(k for k, a in _fields(name).items() if a is float)
