@@ -34,11 +34,15 @@ def test_actor_objective_sums_over_kinds_and_averages_over_agents():
 
 
 def test_attention_kl_by_hand():
-    p = jnp.array([0.5, 0.5, 0.0])
-    q = jnp.array([0.25, 0.75, 0.0])
+    # the masked slot holds mass in both rows (and more in p than q): it must not count
+    p = jnp.array([0.5, 0.3, 0.2])
+    q = jnp.array([0.25, 0.65, 0.1])
     valid = jnp.array([True, True, False])
-    expected = 0.5 * np.log(0.5 / 0.25) + 0.5 * np.log(0.5 / 0.75)
+    expected = 0.5 * np.log(0.5 / 0.25) + 0.3 * np.log(0.3 / 0.65)
     np.testing.assert_allclose(attention_kl(p, q, valid), expected, rtol=1e-6)
+    # 0·log 0 = 0 on a valid slot where p = 0, whatever q holds there
+    p0, q0 = jnp.array([1.0, 0.0, 0.0]), jnp.array([0.5, 0.5, 0.0])
+    np.testing.assert_allclose(attention_kl(p0, q0, jnp.ones(3, bool)), np.log(2.0), rtol=1e-6)
 
 
 def _attention(key, shape):
@@ -82,7 +86,12 @@ def test_trr_gradient_flows_only_into_the_current_step():
 
 
 def test_trr_ignores_masked_slots():
-    a = jnp.array([0.6, 0.4, 0.0])[None, None, None, None, :]  # [B, conv, N, heads, slots]
-    b = jnp.array([0.6, 0.4, 0.0])[None, None, None, None, :]
+    """Rows that agree on the valid slots and differ only on a masked one give exactly 0, in both
+    directions; the same rows with that slot valid do not."""
+    a = jnp.array([0.6, 0.3, 0.1])[None, None, None, None, :]  # [B, conv, N, heads, slots]
+    b = jnp.array([0.6, 0.3, 0.7])[None, None, None, None, :]
     valid = jnp.array([True, True, False])[None, None, :]
     assert float(trr_loss(a, b, valid)) == 0.0
+    assert float(trr_loss(a, b, valid, "reverse")) == 0.0
+    all_valid = jnp.ones((1, 1, 3), bool)
+    np.testing.assert_allclose(trr_loss(a, b, all_valid), 0.1 * np.log(0.1 / 0.7), rtol=1e-6)

@@ -119,15 +119,26 @@ def test_kaiming_initialisation():
     assert np.all(params["params"]["encoder"]["Dense_0"]["bias"] == 0)
 
 
-@pytest.mark.parametrize("multipass", [False, True])
-def test_multipass_switch_removes_cross_kind_gradients(multipass):
-    critic = Critic(num_kinds=3, hidden=(16, 16), multipass=multipass)
-    obs, x = jnp.ones((4,)), jnp.array([0.3, -0.2, 0.5])
-    params = critic.init(jax.random.PRNGKey(0), obs, x)
-    jac = jax.jacobian(lambda x: critic.apply(params, obs, x))(x)  # [Q_k, x_j]
-    off_diagonal = np.asarray(jac)[~np.eye(3, dtype=bool)]
-    if multipass:
-        assert np.all(off_diagonal == 0.0)
-        assert np.all(np.diag(np.asarray(jac)) != 0.0)
-    else:
-        assert np.any(off_diagonal != 0.0)  # P-DQN's single pass couples the kinds
+def test_multipass_pass_k_sees_only_x_k():
+    """MP-DQN (Bester et al. 2019): Q_k is the shared network's k-th output on [o, x ⊙ e_k].
+    Compared with the same weights in a single pass, which couples the kinds: the zero
+    off-diagonal ∂Q_k/∂x_j comes from the masking, not from the MLP."""
+    obs = jax.random.normal(jax.random.PRNGKey(1), (2, 4))
+    x = jnp.array([[0.3, -0.2, 0.5], [-0.7, 0.9, 0.1]])
+    multi = Critic(num_kinds=3, hidden=(16, 16), multipass=True)
+    single = Critic(num_kinds=3, hidden=(16, 16), multipass=False)
+    params = multi.init(jax.random.PRNGKey(0), obs, x)
+    assert jax.tree.structure(params) == jax.tree.structure(
+        single.init(jax.random.PRNGKey(0), obs, x)
+    )
+    q = multi.apply(params, obs, x)
+    for k in range(3):
+        masked = x * jnp.eye(3)[k]  # every other kind's parameter zeroed
+        np.testing.assert_allclose(q[:, k], single.apply(params, obs, masked)[:, k], rtol=1e-6)
+
+    def jacobian(critic):  # [Q_k, x_j] of the first row
+        return np.asarray(jax.jacobian(lambda x: critic.apply(params, obs[0], x))(x[0]))
+
+    off = ~np.eye(3, dtype=bool)
+    assert np.all(jacobian(multi)[off] == 0.0) and np.all(np.diag(jacobian(multi)) != 0.0)
+    assert np.all(jacobian(single)[off] != 0.0)  # same weights, one pass: the kinds couple
