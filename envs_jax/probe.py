@@ -1,10 +1,19 @@
-"""A one-step probe environment whose optimal hybrid action is known, for learning tests.
+"""A probe environment whose optimal hybrid action and values are known, for learning tests.
 
-Each agent picks a kind k and a parameter x ∈ [−1, 1]; the reward is
-    r = peak_k − (x − best_param_k)²
-and the episode terminates after one step, so Q*(k, x) = r exactly. The optimum is kind
-`argmax(peak)` with parameter `best_param` of that kind. Observations are uniform noise and
-positions random (so the graph and the relation kernels are exercised), carrying no information.
+Each agent picks a kind k and a parameter x ∈ [−1, 1]; the bandit reward is
+    b(k, x) = peak_k − (x − best_param_k)²
+whose optimum r* = max(peak) is kind `argmax(peak)` with parameter `best_param` of that kind.
+Positions are random at every step (so the graph and the relation kernels are exercised).
+
+`max_steps=1` (default): the episode terminates after one step with r = b(k, x), so
+Q*(k, x) = r exactly. Observations are uniform noise, carrying no information.
+
+`max_steps=2` (bootstrapping): step 1 pays 0 and writes b(k₁, x₁) into the next observation;
+step 2 pays that carry plus its own bandit, r₂ = b(k₁, x₁) + b(k₂, x₂), then terminates. So
+Q*(o₂, k, x) = carry + b(k, x) and Q*(o₁, k, x) = γ·(b(k, x) + r*): the optimal step-1 value
+γ·2r* = γ·max r₂ is learned only through the TD target (target actor on o′, γ), and the optimal
+return is 2r*. Observations: obs[0] is the phase (−1 on step 1, +1 on step 2), obs[1] the
+carry (0 on step 1), the rest uniform noise.
 """
 
 from __future__ import annotations
@@ -28,13 +37,15 @@ class ProbeConfig:
     comm_radius: float = 1.0
     peak: tuple[float, ...] = (0.2, 1.0, 0.5)  # best reward of each kind
     best_param: tuple[float, ...] = (0.0, 0.5, -0.6)  # where each kind's reward peaks
-    max_steps: int = 1
+    max_steps: int = 1  # 1: a bandit; 2: a bandit whose reward is paid one step later
 
     def validate(self) -> None:
         if len(self.peak) != len(self.best_param) or len(self.peak) < 2:
             raise ConfigError("probe needs len(peak) == len(best_param) >= 2")
-        if self.max_steps != 1:
-            raise ConfigError("probe episodes are one step long (max_steps=1)")
+        if self.max_steps not in (1, 2):
+            raise ConfigError(f"probe max_steps must be 1 or 2, not {self.max_steps!r}")
+        if self.max_steps == 2 and self.obs_dim < 2:
+            raise ConfigError("the two-step probe needs obs_dim >= 2 (phase and carry)")
 
 
 @struct.dataclass
@@ -60,7 +71,7 @@ class Probe(Environment):
 
     @property
     def optimum(self) -> tuple[int, float, float]:
-        """(best kind, its best parameter, the optimal reward)."""
+        """(best kind, its best parameter, the optimal bandit reward r*)."""
         k = int(np.argmax(self.config.peak))
         return k, self.config.best_param[k], self.config.peak[k]
 
@@ -73,7 +84,14 @@ class Probe(Environment):
             obs=jax.random.uniform(k_obs, (c.num_agents, c.obs_dim), dt, -1.0, 1.0),
             t=jnp.zeros((), jnp.int32),
         )
+        if c.max_steps == 2:
+            state = state.replace(obs=self._mark(state.obs, -1.0, jnp.zeros(c.num_agents, dt)))
         return state.obs, state
+
+    @staticmethod
+    def _mark(obs: jax.Array, phase: float, carry: jax.Array) -> jax.Array:
+        """The two-step probe's observation: phase in obs[0], carry in obs[1]."""
+        return obs.at[:, 0].set(phase).at[:, 1].set(carry.astype(obs.dtype))
 
     def graph(self, state: ProbeState):
         return knn_graph(state.agent_pos, self.config.num_neighbors, self.config.comm_radius)
@@ -83,14 +101,22 @@ class Probe(Environment):
         kind, x = self.clip_action(action)
         peak = jnp.asarray(c.peak, float_dtype())[kind]
         best = jnp.asarray(c.best_param, float_dtype())[kind]
-        reward = peak - (x - best) ** 2
+        bandit = peak - (x - best) ** 2
         next_obs, new = self.reset(key)
         new = new.replace(t=state.t + 1)
+        if c.max_steps == 1:
+            reward, done = bandit, jnp.ones((), bool)
+        else:  # step 1 pays 0 and carries b(k₁, x₁) in o₂; step 2 pays carry + b(k₂, x₂)
+            first = state.t == 0
+            carry = state.obs[:, 1]
+            reward = jnp.where(first, jnp.zeros_like(bandit), carry + bandit)
+            new = new.replace(obs=self._mark(new.obs, 1.0, jnp.where(first, bandit, 0.0)))
+            next_obs, done = new.obs, ~first
         neighbors, mask = self.graph(new)
         info = {
-            "terminated": jnp.ones((), bool),
+            "terminated": done,
             "truncated": jnp.zeros((), bool),
             "neighbors": neighbors,
             "neighbor_mask": mask,
         }
-        return next_obs, new, reward, jnp.ones((), bool), info
+        return next_obs, new, reward, done, info
