@@ -1,7 +1,9 @@
-"""The agents' use of the losses: stored graph in the TD target, frozen critic in the actor step,
-ε-greedy, DQN's discretised action set."""
+"""The agents' use of the losses: stored graph and target networks in the TD target, the online
+critic in the actor step, TRR on (o, o′), the update order, ε-greedy, DQN's discretised action
+set."""
 
 import dataclasses
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -10,6 +12,7 @@ import pytest
 
 from pdgn_jax.agents import DQNAgent, ParamAgent, discrete_actions
 from pdgn_jax.config import make_env, resolve
+from pdgn_jax.networks import neighbourhood
 from pdgn_jax.replay import Transition
 
 
@@ -73,35 +76,116 @@ def test_critic_loss_takes_the_executed_kind(setup):
     )
 
 
-def test_actor_step_does_not_move_the_critic(setup):
+def leaves_equal(a, b):
+    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+def test_actor_step_ascends_the_online_critic(setup):
+    """Eq. 7: θ moves up Σ_k Q(o, x(o; θ); ω) of the online critic ω, whatever the targets."""
     config, env, agent, state = setup
     batch = make_batch(env, jax.random.PRNGKey(3))
-    new, objective, trr = agent.update_actor(state, batch, jax.random.PRNGKey(4))
-    for a, b in zip(jax.tree.leaves(new.critic), jax.tree.leaves(state.critic)):
-        np.testing.assert_array_equal(a, b)
-    moved = [
-        not np.array_equal(a, b)
-        for a, b in zip(jax.tree.leaves(new.actor), jax.tree.leaves(state.actor))
-    ]
-    assert any(moved)
-    assert np.isfinite(float(objective)) and float(trr) >= 0.0
+    key = jax.random.PRNGKey(4)
+    step = jax.jit(agent.update_actor)
+    new, objective, trr = step(state, batch, key)
+    keys = jax.random.split(key, batch.obs.shape[0]) if config.actor_loss_sample else None
+
+    @jax.jit
+    def q_sum(actor):  # Σ_k Q over the batch's agents, by hand, with the step's draws
+        x, _ = agent.parameters(actor, batch.obs, batch.neighbors, batch.neighbor_mask, keys)
+        return jnp.mean(jnp.sum(agent.q_values(state.critic, batch.obs, x), -1))
+
+    assert float(q_sum(new.actor)) > float(q_sum(state.actor))
+    np.testing.assert_allclose(objective, -q_sum(state.actor), rtol=1e-5)
+    assert np.isfinite(float(trr)) and float(trr) > 0.0
+    # the online critic is what it ascends: the target critic does not enter, the critic does
+    other_target = state.replace(critic_target=jax.tree.map(lambda x: -x, state.critic_target))
+    assert leaves_equal(step(other_target, batch, key)[0].actor, new.actor)
+    other_critic = state.replace(critic=state.critic_target)
+    assert not leaves_equal(step(other_critic, batch, key)[0].actor, new.actor)
 
 
-def test_critic_step_does_not_move_the_actor_and_update_soft_updates_targets(setup):
+def test_critic_step_descends_the_td_error_of_the_target_actor(setup):
+    """Eq. 1: ω moves down (y − Q(o, x_t; ω)_{k_t})², with y from the *target* actor: the
+    online actor does not enter the critic step, the target actor does."""
     config, env, agent, state = setup
     batch = make_batch(env, jax.random.PRNGKey(5))
-    new, _ = agent.update_critic(state, batch)
-    for a, b in zip(jax.tree.leaves(new.actor), jax.tree.leaves(state.actor)):
-        np.testing.assert_array_equal(a, b)
-    full, losses = agent.update(state, batch, jax.random.PRNGKey(6))
-    assert int(full.steps) == 1 and set(losses) == {"critic_loss", "actor_loss", "trr_loss"}
+    step = jax.jit(agent.update_critic)
+    new, loss = step(state, batch)
+    y = agent.td_targets(state, batch)
+
+    @jax.jit
+    def mse(critic):
+        q = agent.q_values(critic, batch.obs, batch.param)
+        return jnp.mean((y - jnp.take_along_axis(q, batch.kind[..., None], -1)[..., 0]) ** 2)
+
+    np.testing.assert_allclose(loss, mse(state.critic), rtol=1e-5)
+    assert float(mse(new.critic)) < float(mse(state.critic))
+    other_actor = state.replace(actor=jax.tree.map(lambda x: -x, state.actor))
+    assert leaves_equal(step(other_actor, batch)[0].critic, new.critic)
+    other_target = state.replace(actor_target=state.actor)
+    assert not leaves_equal(step(other_target, batch)[0].critic, new.critic)
+
+
+def test_trr_compares_the_attention_on_o_with_the_attention_on_next_obs(setup):
+    """Eq. 4: the TRR term is KL(G(o, C; θ) ‖ G(o′, C; θ_trr)) on the stored graph C, θ_trr the
+    online or target actor (`trr_target`); it would be 0 (online) or another number with o."""
+    config, env, agent, state = setup
+    batch = make_batch(env, jax.random.PRNGKey(9))
+    assert not np.allclose(batch.next_obs, batch.obs)
+    graph = (batch.neighbors, batch.neighbor_mask)
+    valid = np.asarray(neighbourhood(*graph)[1])[:, None, :, None, :]  # [B, conv, N, heads, S]
+
+    def kl(p, q):
+        p, q = np.asarray(p, np.float64), np.asarray(q, np.float64)
+        log_p, log_q = np.log(np.maximum(p, 1e-300)), np.log(np.maximum(q, 1e-300))
+        terms = np.where(valid & (p > 0), p * (log_p - log_q), 0.0)
+        return terms.sum(-1).mean()
+
+    attention = jax.jit(lambda actor, obs: agent.parameters(actor, obs, *graph)[1])
+    for trr_target in ("online", "target"):
+        a = ParamAgent(dataclasses.replace(config, trr_target=trr_target), env)
+        trr = float(jax.jit(a.update_actor)(state, batch, jax.random.PRNGKey(4))[2])
+        fixed = state.actor if trr_target == "online" else state.actor_target
+        now = attention(state.actor, batch.obs)
+        expected = kl(now, attention(fixed, batch.next_obs))
+        np.testing.assert_allclose(trr, expected, rtol=1e-4)
+        assert abs(trr - kl(now, attention(fixed, batch.obs))) > 1e-3 * expected
+
+
+def test_update_steps_the_critic_then_the_actor_against_it_then_the_targets(setup):
+    config, env, agent, state = setup
+    # past Adam's first step, whose size ≈ lr·sign(g) barely depends on which critic it used
+    warm = jax.jit(agent.update)
+    for i in range(2):
+        state = warm(state, make_batch(env, jax.random.PRNGKey(20 + i)), jax.random.PRNGKey(i))[0]
+    batch = make_batch(env, jax.random.PRNGKey(5))
+    full, losses = warm(state, batch, jax.random.PRNGKey(6))
+    assert int(full.steps) == int(state.steps) + 1
+    assert set(losses) == {"critic_loss", "actor_loss", "trr_loss"}
+    critic_first = jax.jit(agent.update_critic)(state, batch)[0]
+    actor = jax.jit(agent.update_actor)
+    then_actor = actor(critic_first, batch, jax.random.PRNGKey(6))[0]
+    stale = actor(state, batch, jax.random.PRNGKey(6))[0]  # against the critic before its step
+    for name in ("critic", "actor"):
+        for x, y in zip(
+            jax.tree.leaves(getattr(full, name)), jax.tree.leaves(getattr(then_actor, name))
+        ):
+            np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7)
+    gap = max(
+        np.abs(x - y).max()
+        for x, y in zip(jax.tree.leaves(stale.actor), jax.tree.leaves(full.actor))
+    )
+    assert gap > 1e-6
     tau = config.tau
-    for t_new, t_old, online in zip(
-        jax.tree.leaves(full.critic_target),
-        jax.tree.leaves(state.critic_target),
-        jax.tree.leaves(full.critic),
-    ):
-        np.testing.assert_allclose(t_new, tau * online + (1 - tau) * t_old, rtol=1e-5, atol=1e-7)
+    for name in ("critic", "actor"):
+        for t_new, t_old, online in zip(
+            jax.tree.leaves(getattr(full, f"{name}_target")),
+            jax.tree.leaves(getattr(state, f"{name}_target")),
+            jax.tree.leaves(getattr(full, name)),
+        ):
+            np.testing.assert_allclose(
+                t_new, tau * online + (1 - tau) * t_old, rtol=1e-5, atol=1e-7
+            )
 
 
 def test_pdgn_r_and_pdqn_are_configurations_of_the_same_agent():
@@ -119,20 +203,35 @@ def test_epsilon_greedy(setup):
     obs, env_state = env.reset(jax.random.PRNGKey(7))
     nb, mask = env.graph(env_state)
 
+    @partial(jax.jit, static_argnums=2)
+    @partial(jax.vmap, in_axes=(0, None, None))
     def act(key, eps, greedy):
         return agent.act(state, obs, nb, mask, env_state, key, eps, greedy)[0]
 
+    q = jax.jit(jax.vmap(lambda x: agent.q_values(state.critic, obs, x)))
     keys = jax.random.split(jax.random.PRNGKey(8), 400)
-    random = jax.vmap(lambda k: act(k, 1.0, False))(keys)
+    random = act(keys, 1.0, False)
     counts = np.bincount(np.asarray(random.kind).ravel(), minlength=env.num_kinds)
     assert np.all(np.abs(counts / counts.sum() - 1 / env.num_kinds) < 0.03)
-    assert np.all((random.param >= 0) & (random.param <= 1))
-    # ε = 0: the argmax of Q for the sampled parameters; greedy: deterministic, the mode
-    g1, g2 = act(keys[0], 0.0, True), act(keys[1], 0.0, True)
-    np.testing.assert_array_equal(g1.kind, g2.kind)
-    np.testing.assert_array_equal(g1.param, g2.param)
-    x, _ = agent.parameters(state.actor, obs, nb, mask)
-    np.testing.assert_array_equal(g1.kind, np.argmax(agent.q_values(state.critic, obs, x), -1))
+    assert np.all((random.param >= env.param_low) & (random.param <= env.param_high))
+    # greedy: deterministic, the mode of the policy, and the argmax of Q there
+    greedy = act(keys[:2], 0.0, True)
+    np.testing.assert_array_equal(greedy.kind[0], greedy.kind[1])
+    np.testing.assert_array_equal(greedy.param[0], greedy.param[1])
+    mode, _ = agent.parameters(state.actor, obs, nb, mask)
+    np.testing.assert_allclose(greedy.param[0], mode, atol=1e-6)
+    np.testing.assert_array_equal(greedy.kind[0], np.argmax(q(greedy.param)[0], -1))
+    # training with ε = 0: parameters sampled from the policy (not its mode), the kind the argmax
+    # of Q at the sampled parameters
+    sampled = act(keys, 0.0, False)
+    np.testing.assert_array_equal(sampled.kind, np.argmax(q(sampled.param), -1))
+    assert np.std(np.asarray(sampled.param), axis=0).mean() > 1e-2
+    assert np.abs(np.asarray(sampled.param) - np.asarray(mode)).mean() > 1e-2
+    # ε = 0.3: an ε event draws the kind uniformly, independently of the drawn parameters, so the
+    # kind is Q's argmax at its parameters with probability (1 − ε) + ε/K
+    mixed = act(keys, 0.3, False)
+    agree = np.mean(np.asarray(mixed.kind) == np.argmax(q(mixed.param), -1))
+    assert abs(agree - (0.7 + 0.3 / env.num_kinds)) < 0.04
 
 
 def test_dqn_action_set_and_hybrid_mapping():
