@@ -2,12 +2,13 @@
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.schedules import epsilon, soft_update, step_sizes
+from pdgn_jax.schedules import epsilon, optimizer, soft_update, step_sizes
 
 
 def test_epsilon_is_linear_per_episode_and_floored():
@@ -42,6 +43,32 @@ def test_constant_schedule_for_ablations():
     critic, actor = step_sizes(c)
     assert float(critic(10**6)) == pytest.approx(c.lr_critic)
     assert float(actor(10**6)) == pytest.approx(c.lr_actor)
+
+
+def adam_steps(opt, grads, steps):
+    """|Δw| of each of `steps` updates under a constant gradient. Adam's bias-corrected moments
+    are then exactly g and g², so each step is α(k)·g/(|g| + ε) ≈ α(k) per coordinate."""
+    params = {"w": jnp.zeros(grads.shape)}
+    state = opt.init(params)
+    sizes = []
+    for _ in range(steps):
+        updates, state = opt.update({"w": grads}, state, params)
+        sizes.append(np.asarray(updates["w"]))
+        params = jax.tree.map(lambda p, u: p + u, params, updates)
+    return np.stack(sizes)
+
+
+@pytest.mark.parametrize("max_grad_norm", [0.0, 1.0])
+def test_optimizer_applies_the_step_size_schedule(max_grad_norm):
+    """Step k of the optimiser moves each coordinate by α(k) (k = 0, 1, …) against the gradient,
+    with or without clipping (a global rescale, which Adam's normalisation undoes)."""
+    c = TrainConfig(lr_critic=0.1, lr_actor=0.02, lr_kappa=2.0, max_grad_norm=max_grad_norm)
+    grads = jnp.array([3.0, -0.5, 40.0])
+    for schedule in step_sizes(c):
+        steps = adam_steps(optimizer(c, schedule), grads, 6)
+        alpha = np.array([float(schedule(k)) for k in range(6)])
+        assert alpha[0] > 1.5 * alpha[-1]  # the schedule decays over these steps
+        np.testing.assert_allclose(steps, -alpha[:, None] * np.sign(grads), rtol=1e-4)
 
 
 def test_soft_update_arithmetic():
