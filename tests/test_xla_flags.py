@@ -4,7 +4,6 @@ import os
 import subprocess
 import sys
 
-import pdgn_jax
 from pdgn_jax import YNN_FLAG, apply_xla_flags
 
 PROBE = (
@@ -26,13 +25,17 @@ def _probe(xla_flags):
 
 
 def test_flag_is_appended_and_kept():
-    env = {"XLA_FLAGS": "--xla_cpu_enable_fast_math=false"}
+    # XLA reads the environment, so the flag must be written into it, not only returned
+    env = {"XLA_FLAGS": "--xla_cpu_enable_fast_math=false", "OTHER": "1"}
     assert apply_xla_flags(env) == f"--xla_cpu_enable_fast_math=false {YNN_FLAG}="
-    assert apply_xla_flags({}) == f"{YNN_FLAG}="
+    assert env == {"XLA_FLAGS": f"--xla_cpu_enable_fast_math=false {YNN_FLAG}=", "OTHER": "1"}
+    empty = {}
+    assert apply_xla_flags(empty) == f"{YNN_FLAG}=" and empty == {"XLA_FLAGS": f"{YNN_FLAG}="}
     own = {"XLA_FLAGS": f"{YNN_FLAG}=individual_dot"}
     assert apply_xla_flags(own) == f"{YNN_FLAG}=individual_dot"
-    assert YNN_FLAG in os.environ["XLA_FLAGS"]  # this process imported pdgn_jax
-    assert pdgn_jax.__doc__ and "ynn" in pdgn_jax.__doc__
+    assert own == {"XLA_FLAGS": f"{YNN_FLAG}=individual_dot"}
+    # idempotent: importing twice (or a re-exec) does not append the flag again
+    assert apply_xla_flags(env) == f"--xla_cpu_enable_fast_math=false {YNN_FLAG}="
 
 
 def test_dots_compile_without_ynn_fusions():
