@@ -64,10 +64,14 @@ def check_valid(assign, auth, alive):
     assert np.all(picked[has])
 
 
-@pytest.fixture(scope="module", params=["types-uniform", "types-box", "random-uniform"])
+# fixed seeds: hash() of a str differs per process (PYTHONHASHSEED), so the instances did too
+SEEDS = {"types-uniform": 0, "types-box": 1, "random-uniform": 2}
+
+
+@pytest.fixture(scope="module", params=list(SEEDS))
 def solved(request):
     masks, spawn = request.param.split("-")
-    rng = np.random.default_rng(abs(hash(request.param)) % 2**32)
+    rng = np.random.default_rng(SEEDS[request.param])
     inst = sample(rng, BATCH, masks, spawn)
     assign, diag = batched(*inst, CppcGsParams())
     return inst, np.asarray(assign), jax.tree.map(np.asarray, diag), oracle(*inst)
@@ -128,25 +132,28 @@ def test_padding_with_dead_targets_changes_nothing():
     np.testing.assert_allclose(d.cost, dp.cost, rtol=1e-6)
 
 
-def test_target_destroyed_reallocates_without_recompiling():
+def test_target_destroyed_reallocates_within_one_compiled_scan():
+    """Targets die mid-episode inside the env's compiled step, so `alive` is traced data: the
+    destroy sequence runs as one lax.scan and each step matches the oracle for its live targets."""
     rng = np.random.default_rng(4)
     cost, auth, demand, alive = (x[0] for x in sample(rng, 1))
-    cppc_gs(cost, auth, demand, alive)
-    compiled = cppc_gs._cache_size()
     # destroy targets one after another: 0 first (every type may serve it), then 1, which strands
     # the type-1 agents (authorised for {0, 1}) while the others are reallocated to target 2
-    live = alive.copy()
-    for dead, stranded in [(0, 0), (1, N // 3), (2, N)]:
-        live[dead] = False
-        assign, diag = cppc_gs(cost, auth, demand, live)
-        assign = np.asarray(assign)
-        check_valid(assign[None], auth[None], live[None])
-        assert not np.any(assign == dead)
-        assert int(diag.stranded.sum()) == stranded
+    lives = np.array([alive, [0, 1, 1], [0, 0, 1], [0, 0, 0]], bool)
+
+    @jax.jit
+    def episode(lives):
+        return jax.lax.scan(lambda c, live: (c, cppc_gs(cost, auth, demand, live)), None, lives)[1]
+
+    assigns, diags = jax.tree.map(np.asarray, episode(lives))
+    for t, (live, stranded) in enumerate(zip(lives, [0, 0, N // 3, N])):
+        check_valid(assigns[t][None], auth[None], live[None])
+        assert not np.any(assigns[t][:, None] == np.flatnonzero(~live))
+        assert int(diags.stranded[t].sum()) == stranded
         _, feas, best = optimal_assignment(cost, auth, demand, live)
-        assert bool(diag.feasible) == feas and bool(diag.all_met) == feas
-        np.testing.assert_allclose(float(diag.cost), best, rtol=1e-5)
-    assert cppc_gs._cache_size() == compiled  # no recompilation, whatever `alive` holds
+        assert bool(diags.feasible[t]) == feas and bool(diags.all_met[t]) == feas
+        np.testing.assert_allclose(diags.cost[t], best, rtol=1e-5)
+    assert len({tuple(a) for a in assigns}) == len(lives)  # every death moved someone
 
 
 def test_single_call_matches_vmapped(solved):
