@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from envs_jax import HybridAction
 from pdgn_jax.config import resolve
 from pdgn_jax.replay import Transition, add, init_buffer, sample
 from pdgn_jax.trainer import Trainer
@@ -72,23 +73,27 @@ def test_rollout_pairs_each_obs_with_the_next_and_keeps_the_pre_reset_last(train
     traj, valid, _ = jax.jit(lambda k: trainer.rollout(agent, k, 1.0, False))(jax.random.PRNGKey(1))
     assert bool(valid.all())
     np.testing.assert_array_equal(traj.next_obs[:-1], traj.obs[1:])
-    np.testing.assert_array_equal(traj.neighbors[1:].shape, traj.neighbors[:-1].shape)
-    # replay the episode by hand: the last o′ is the true final observation, and no step is a
-    # true termination (spread only hits its time limit)
+    # replay the episode by hand: each step stores the graph C_t of its own o_t (the reset's, then
+    # each step's), the last o′ is the true final observation, and no step is a true termination
+    # (spread only hits its time limit)
     env = trainer.env
     k_reset, k_steps = jax.random.split(jax.random.PRNGKey(1))
     obs, state = env.reset(k_reset)
     np.testing.assert_array_equal(obs, traj.obs[0])
+    graph = env.graph(state)
+    keys = jax.random.split(k_steps, env.max_steps)
     for t in range(env.max_steps):
-        from envs_jax import HybridAction
-
+        np.testing.assert_array_equal(graph[0], traj.neighbors[t])
+        np.testing.assert_array_equal(graph[1], traj.neighbor_mask[t])
+        k_env = jax.random.split(keys[t])[1]
         obs, state, _, done, info = env.step(
-            k_steps, state, HybridAction(kind=traj.kind[t], param=traj.param[t])
+            k_env, state, HybridAction(kind=traj.kind[t], param=traj.param[t])
         )
         np.testing.assert_allclose(obs, traj.next_obs[t], rtol=1e-6, atol=1e-6)
-        if t < env.max_steps - 1:
-            np.testing.assert_array_equal(info["neighbors"], traj.neighbors[t + 1])
+        graph = (info["neighbors"], info["neighbor_mask"])
     assert bool(done) and not bool(traj.terminal.any())
+    # the graph does change along the episode, so storing the wrong step's graph would show
+    assert not np.array_equal(traj.neighbors[0], traj.neighbors[-1])
 
 
 def test_episode_boundary_in_the_buffer(trainer):
