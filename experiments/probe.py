@@ -1,5 +1,6 @@
 """Presets for the probe env (envs_jax/probe.py): a one-step bandit with a known optimum, used to
-check that an algorithm learns the best kind and parameter. Not a paper table."""
+check that an algorithm learns the best kind and parameter, and with env override max_steps=2 a
+bandit paid one step late, to check the bootstrapped value γ·2r*. Not a paper table."""
 
 ALGORITHMS = ("pdgn", "pdqn", "dqn")
 
