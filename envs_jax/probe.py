@@ -42,6 +42,8 @@ class ProbeConfig:
     def validate(self) -> None:
         if len(self.peak) != len(self.best_param) or len(self.peak) < 2:
             raise ConfigError("probe needs len(peak) == len(best_param) >= 2")
+        if self.num_agents < 1 or self.obs_dim < 1 or self.num_neighbors < 0:
+            raise ConfigError("probe needs num_agents >= 1, obs_dim >= 1 and num_neighbors >= 0")
         if self.max_steps not in (1, 2):
             raise ConfigError(f"probe max_steps must be 1 or 2, not {self.max_steps!r}")
         if self.max_steps == 2 and self.obs_dim < 2:

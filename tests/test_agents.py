@@ -238,10 +238,10 @@ def test_dqn_action_set_and_hybrid_mapping():
     config = resolve("spread", "dqn", "smoke")
     env = make_env(config)
     kinds, params = discrete_actions(env, 3)
-    # no_action once, then each move kind at {0, 0.5, 1}
-    np.testing.assert_array_equal(kinds, [0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4])
-    np.testing.assert_allclose(params, [0, 0, 0.5, 1, 0, 0.5, 1, 0, 0.5, 1, 0, 0.5, 1])
+    # no_action once, then each move kind at {0.5, 1}: a move of magnitude 0 is no_action again
+    np.testing.assert_array_equal(kinds, [0, 1, 1, 2, 2, 3, 3, 4, 4])
+    np.testing.assert_allclose(params, [0, 0.5, 1, 0.5, 1, 0.5, 1, 0.5, 1])
     agent = DQNAgent(dataclasses.replace(config, dqn_bins=3), env)
-    action = agent.to_hybrid(jnp.array([0, 3, 6, 12, 8]))
+    action = agent.to_hybrid(jnp.array([0, 2, 4, 8, 5]))
     np.testing.assert_array_equal(action.kind, [0, 1, 2, 4, 3])
     np.testing.assert_allclose(action.param[jnp.arange(5), action.kind], [0, 1, 1, 1, 0.5])

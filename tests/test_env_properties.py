@@ -486,16 +486,9 @@ def _override_dicts(name):
     )
 
 
-PROBE_SHAPES = pytest.mark.xfail(
-    strict=True,
-    reason="finding: probe accepts num_agents, obs_dim <= 0 and num_neighbors < 0 "
-    "(ProbeConfig.validate checks only peak/best_param and max_steps)",
-)
-
-
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=PROBE_SHAPES) if n == "probe" else n for n in envs_jax.names()]
-)
+# Found by this test: probe accepted num_agents, obs_dim <= 0 and num_neighbors < 0 (its
+# validate() checked only peak/best_param and max_steps); it refuses them now.
+@pytest.mark.parametrize("name", envs_jax.names())
 def test_overrides_accept_or_refuse_in_one_line(name, tally):
     # No compile: make() only. An accepted config has a consistent contract; a refused one says
     # why in one line (ConfigError, printed by the CLI as `pdgn: error: ...`).
