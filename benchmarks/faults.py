@@ -209,7 +209,8 @@ def main() -> int:
     timing = [json.loads(r) for r in (reference / "timing.jsonl").read_text().splitlines()]
     chunk_s = sorted(t["seconds"] for t in timing if not t["compile"])[len(timing) // 2]
     env = {**os.environ, "FAULTS_CHUNK_S": f"{chunk_s:.3f}", "FAULTS_SAVE_S": "0.15"}
-    log(f"reference run: {len(timing)} chunks, median chunk {chunk_s:.3f} s, {time.time() - tic:.0f} s")
+    seconds = time.time() - tic
+    log(f"reference run: {len(timing)} chunks, median chunk {chunk_s:.3f} s, {seconds:.0f} s")
 
     results = []
     # KILL -9
@@ -225,10 +226,7 @@ def main() -> int:
         note = _resume(run_dir, rng, env, chunk_s, log)
         same, why = _same(run_dir, reference) if note == "ok" else (False, note)
         results.append(("kill -9", phase, same))
-        log(
-            f"kill -9 #{trial:02d} in {phase} #{nth} at {frac:.2f} (rc {killed.returncode}): "
-            f"{why}"
-        )
+        log(f"kill -9 #{trial:02d} in {phase} #{nth} at {frac:.2f} (rc {killed.returncode}): {why}")
         shutil.rmtree(run_dir, ignore_errors=True)
 
     # SIGTERM / SIGINT from outside, at a random time
