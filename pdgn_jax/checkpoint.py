@@ -5,7 +5,9 @@ Saving everything makes a resumed run bitwise identical to an uninterrupted one.
 
 from __future__ import annotations
 
+import errno
 import logging
+import shutil
 from pathlib import Path
 
 import jax
@@ -16,35 +18,98 @@ from pdgn_jax.errors import UserError
 # orbax logs every save at INFO through absl; the run's own log says what matters
 logging.getLogger("absl").setLevel(logging.WARNING)
 
+# orbax writes a checkpoint into <episode>.orbax-checkpoint-tmp-<time> and renames it when done
+TMP_MARK = ".orbax-checkpoint-tmp"
+
 
 class Checkpoints:
     """The checkpoints of one run directory (`DIR/checkpoints/<episode>`), the last `keep` kept."""
 
-    def __init__(self, run_dir: Path, keep: int):
+    def __init__(self, run_dir: Path, keep: int, log=None):
+        """`log` given: this process owns the run (holds its lock) and may tidy it: the
+        temporary directories of writes that a kill cut short are removed, saying so."""
         self.directory = (Path(run_dir) / "checkpoints").absolute()
+        self.keep, self.log = keep, log
+        if log is not None:
+            for tmp in self._temporaries():
+                log(f"pdgn: removed {tmp}, a checkpoint write that was cut short")
+        self._open()
+
+    def _open(self) -> None:
         options = ocp.CheckpointManagerOptions(
-            max_to_keep=keep, create=True, enable_async_checkpointing=False
+            max_to_keep=self.keep, create=True, enable_async_checkpointing=False
         )
         self.manager = ocp.CheckpointManager(self.directory, options=options)
+
+    def _temporaries(self) -> list[Path]:
+        """Remove (and list) the unfinished writes in the checkpoint directory."""
+        found = sorted(self.directory.glob(f"*{TMP_MARK}*")) if self.directory.is_dir() else []
+        for tmp in found:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return found
 
     def latest(self) -> int | None:
         return self.manager.latest_step()
 
     def save(self, episode: int, state) -> None:
-        self.manager.save(episode, args=ocp.args.StandardSave(state), force=True)
-        self.manager.wait_until_finished()
+        """Save, or leave nothing behind: a failed write (a full disk, a second Ctrl-C) removes
+        its temporary directory, so the last good checkpoint stays the latest."""
+        try:
+            self.manager.save(episode, args=ocp.args.StandardSave(state), force=True)
+            self.manager.wait_until_finished()
+        except BaseException as e:
+            self._temporaries()
+            if not isinstance(e, OSError) and "No space left on device" in str(e):
+                # tensorstore reports a full disk as its own error type; say what it is
+                raise OSError(errno.ENOSPC, "No space left on device", str(self.directory)) from e
+            raise
 
     def restore(self, like, episode: int | None = None):
         """The state saved at `episode` (default: latest), shaped like `like`; a missing,
-        corrupt or incompatible checkpoint raises UserError naming it."""
-        episode = self.latest() if episode is None else episode
-        if episode is None:
+        corrupt or incompatible checkpoint raises UserError naming it.
+
+        Without `episode`, a latest checkpoint that cannot be read falls back to the newest that
+        can, saying so; the unreadable ones move to checkpoints-corrupt/ (kept, not deleted) so
+        that the run can save those episodes again. If none can be read, nothing is moved."""
+        if episode is not None:
+            return self._restore(like, episode)
+        steps = sorted(self.manager.all_steps(), reverse=True)
+        if not steps:
             raise UserError(f"no checkpoint in {self.directory}")
+        failures = []
+        for step in steps:
+            try:
+                state = self._restore(like, step)
+            except UserError as e:
+                failures.append((step, e))
+                continue
+            if failures and self.log is not None:  # only the run's owner tidies it
+                self._set_aside([s for s, _ in failures], step)
+            return state
+        raise failures[0][1]
+
+    def _restore(self, like, episode: int):
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
         try:
             return self.manager.restore(episode, args=ocp.args.StandardRestore(abstract))
         except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
             raise self._unusable(episode, e) from None
+
+    def _set_aside(self, bad: list[int], good: int) -> None:
+        aside = self.directory.parent / "checkpoints-corrupt"
+        aside.mkdir(exist_ok=True)
+        self.manager.close()
+        for step in bad:
+            target = aside / str(step)
+            if target.exists():
+                shutil.rmtree(target)
+            shutil.move(self.directory / str(step), target)
+        self._open()
+        names = ", ".join(str(s) for s in bad)
+        self.log(
+            f"pdgn: checkpoint(s) {names} cannot be read (moved to {aside}); "
+            f"falling back to the checkpoint at episode {good}"
+        )
 
     def restore_agents(self, like, episode: int | None = None):
         """Only the agents of the saved runner state (a partial restore): the replay buffers,

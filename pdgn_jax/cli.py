@@ -53,9 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ConfigError) as e:
         print(f"pdgn: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("pdgn: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        # a second SIGINT/SIGTERM during training (Aborted) carries 128 + its signal number
+        print("pdgn: aborted without saving", file=sys.stderr)
+        return getattr(e, "exit_code", 130)
 
 
 if __name__ == "__main__":  # pragma: no cover

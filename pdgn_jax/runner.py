@@ -7,6 +7,7 @@ stop the run and keep the last good checkpoint). Nothing here runs inside the tr
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import signal
@@ -19,8 +20,24 @@ import numpy as np
 
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.errors import TrainingFailed, UserError
+from pdgn_jax.errors import Aborted, TrainingFailed, UserError
+from pdgn_jax.progress import Eta, format_eta, progress_bar
+from pdgn_jax.rundir import (
+    AppendLog,
+    disk_error,
+    hold,
+    load_run_config,
+    prepare_run_dir,
+    read_jsonl,
+    read_rows,
+    restart_without_checkpoint,
+    summarise,
+    write_atomic,
+)
 from pdgn_jax.trainer import METRIC_KEYS, Trainer
+
+# the run directory's files are rundir's; these names are imported from here by commands
+__all__ = ["load_run_config", "prepare_run_dir", "read_rows", "run_training", "summarise"]
 
 
 def applicable_losses(config: TrainConfig) -> tuple[str, ...]:
@@ -34,28 +51,41 @@ def applicable_losses(config: TrainConfig) -> tuple[str, ...]:
     return ("critic_loss", "actor_loss", "trr_loss")
 
 
-class _Interrupt:
-    """Ctrl-C sets a flag checked between chunks; a second Ctrl-C aborts at once."""
+class _Signals:
+    """SIGINT (Ctrl-C) and SIGTERM (a scheduler's notice) set a flag checked between chunks; a
+    second one aborts at once (Aborted), and any after that are ignored while the run writes
+    its summary."""
+
+    NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 
     def __init__(self):
-        self.requested = False
+        self.received = None  # the name of the first signal
+        self.aborting = False
+
+    @property
+    def requested(self) -> bool:
+        return self.received is not None
 
     def __enter__(self):
-        self.previous = signal.signal(signal.SIGINT, self._handle)
+        self.previous = {s: signal.signal(s, self._handle) for s in self.NAMES}
         return self
 
     def _handle(self, signum, frame):
+        if self.aborting:
+            return
         if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
+            self.aborting = True
+            raise Aborted(128 + signum)
+        self.received = self.NAMES[signum]
         print(
-            "\npdgn: Ctrl-C: finishing the current chunk, then saving a checkpoint "
-            "(Ctrl-C again to abort without saving)",
+            f"\npdgn: {self.received}: finishing the current chunk, then saving a checkpoint "
+            "(send it again to abort without saving)",
             flush=True,
         )
 
     def __exit__(self, *exc):
-        signal.signal(signal.SIGINT, self.previous)
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
         return False
 
 
@@ -78,94 +108,29 @@ def _rows(
     return rows
 
 
-def _first_failure(metrics: dict, first_episode: int, seeds, losses, warmup: int):
-    """(episode, seed, key) of the first non-finite loss or reward, or None."""
-    # a fixed controller (no losses) has no training episodes: nothing to watch
-    for key in ("train_reward", *losses) if losses else ():
+def _first_failure(metrics: dict, first_episode: int, seeds, losses, config: TrainConfig):
+    """(episode, seed, key) of the first non-finite loss, reward or evaluation, or None."""
+    watched = [*losses, "test_reward"]
+    # a fixed controller (no losses) has no training episodes: only its evaluations are watched
+    if losses:
+        watched.insert(0, "train_reward")
+    first = None
+    for key in watched:
         values = np.asarray(metrics[key])
         rows = np.arange(values.shape[0]) + first_episode
-        live = rows >= warmup if key.endswith("_loss") else np.ones_like(rows, bool)
+        if key.endswith("_loss"):
+            live = rows >= config.warmup_episodes
+        elif key == "test_reward":
+            # NaN is how the trainer says "no evaluation this episode"; the same test as its own
+            live = ((rows + 1) % config.eval_every == 0) | (rows == config.episodes - 1)
+        else:
+            live = np.ones_like(rows, bool)
         bad = ~np.isfinite(values) & live[:, None]
         if bad.any():
             e, s = np.argwhere(bad)[0]
-            return int(rows[e]), int(seeds[s]), key
-    return None
-
-
-def read_rows(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open() as f:
-        return [json.loads(line) for line in f if line.strip()]
-
-
-def summarise(run_dir: Path, config: TrainConfig, seeds, status: str, message: str = "") -> dict:
-    """summary.json from what metrics.jsonl holds."""
-    rows = read_rows(run_dir / "metrics.jsonl")
-    done = 1 + max((r["episode"] for r in rows), default=-1)
-    finals, final_episode = [], None
-    for seed in seeds:
-        evals = [r for r in rows if r["seed"] == seed and r["test_reward"] is not None]
-        finals.append(evals[-1]["test_reward"] if evals else None)
-        if evals:
-            final_episode = evals[-1]["episode"]
-    summary = {
-        "env": config.env,
-        "algo": config.algo,
-        "preset": config.preset,
-        "seeds": list(seeds),
-        "episodes_total": config.episodes,
-        "episodes_done": done,
-        "complete": done >= config.episodes and status == "finished",
-        "status": status,
-        "final_eval_episode": final_episode,
-        "final_test_reward": finals,
-    }
-    if message:
-        summary["message"] = message
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
-
-
-def _progress(config: TrainConfig, initial: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(
-        total=config.episodes,
-        initial=initial,
-        unit="ep",
-        desc=f"{config.env}/{config.algo}",
-        disable=not enabled,
-        dynamic_ncols=True,
-    )
-
-
-def prepare_run_dir(run_dir: Path, config: TrainConfig, seeds: Sequence[int]) -> None:
-    """A new run directory with its config.json; never overwrites an existing run."""
-    if (run_dir / "config.json").exists():
-        raise UserError(
-            f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose "
-            "another --out"
-        )
-    run_dir.mkdir(parents=True, exist_ok=True)
-    payload = {**config.to_json(), "seeds": list(seeds)}
-    (run_dir / "config.json").write_text(json.dumps(payload, indent=2) + "\n")
-
-
-def load_run_config(run_dir: Path) -> tuple[TrainConfig, list[int]]:
-    if not run_dir.is_dir():
-        raise UserError(f"run directory {run_dir} does not exist")
-    path = run_dir / "config.json"
-    try:
-        payload = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise UserError(f"{run_dir} is not a run directory (no config.json)") from None
-    except json.JSONDecodeError as e:
-        raise UserError(f"{path} is not valid JSON ({e.msg} at line {e.lineno})") from None
-    seeds = payload.pop("seeds", None)
-    if not isinstance(seeds, list) or not seeds:
-        raise UserError(f"{path} has no list of seeds")
-    return TrainConfig.from_json(payload), [int(s) for s in seeds]
+            if first is None or rows[e] < first[0]:
+                first = (int(rows[e]), int(seeds[s]), key)
+    return first
 
 
 def run_training(
@@ -180,87 +145,168 @@ def run_training(
     """Train `config` for every seed (vmapped) into `run_dir`; returns the summary.
 
     `max_chunks` stops after that many compiled chunks as Ctrl-C would (checkpoint, status
-    "interrupted"), e.g. for time-sliced jobs; `--resume` continues such a run."""
+    "interrupted"), e.g. for time-sliced jobs; `--resume` continues such a run. The run holds
+    the directory's lock throughout (one process per run directory)."""
     run_dir = Path(run_dir)
+    with hold(run_dir, log), _Signals() as signals:
+        return _run(config, list(seeds), run_dir, resume, progress, log, max_chunks, signals)
+
+
+def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals) -> dict:
     trainer = Trainer(config)
-    seeds = list(seeds)
     mib = trainer.buffer_bytes_per_seed() / 2**20
     log(
         f"pdgn: {config.env}/{config.algo} ({config.preset}), seeds {seeds}, "
         f"{config.episodes} episodes; replay {mib:.0f} MiB per seed -> {run_dir}"
     )
     state = trainer.init(seeds)
-    checkpoints = Checkpoints(run_dir, config.ckpt_keep)
-    metrics_path = run_dir / "metrics.jsonl"
-    if resume and checkpoints.latest() is not None:
+    checkpoints = Checkpoints(run_dir, config.ckpt_keep, log=log)
+    metrics_path, timing_path = run_dir / "metrics.jsonl", run_dir / "timing.jsonl"
+    rows, torn = read_jsonl(metrics_path)
+    if resume and checkpoints.latest() is None:
+        restart_without_checkpoint(run_dir, config, rows, log)
+    elif resume:
         state = checkpoints.restore(state)
         log(f"pdgn: resumed from the checkpoint at episode {int(state.episode)}")
     start = int(state.episode)
+    if torn:
+        log(f"pdgn: dropped the torn last line of {metrics_path} (a write cut short by a kill)")
     # Rows past the checkpoint are recomputed identically; drop them so none is duplicated.
-    kept = [r for r in read_rows(metrics_path) if r["episode"] < start]
-    metrics_path.write_text("".join(json.dumps(r) + "\n" for r in kept))
+    # timing rows name a chunk's last episode: a chunk that ended before `start` is kept.
+    timing = [r for r in read_jsonl(timing_path)[0] if r["episode"] < start]
+    try:
+        write_atomic(
+            metrics_path, "".join(json.dumps(r) + "\n" for r in rows if r["episode"] < start)
+        )
+        write_atomic(timing_path, "".join(json.dumps(r) + "\n" for r in timing))
+    except OSError as e:
+        checkpoints.close()
+        raise disk_error(e, "nothing was changed; free space and resume") from None
 
-    losses = applicable_losses(config)
-    episode, status, message = start, "finished", ""
-    bar = _progress(config, start, progress)
-    with (
-        _Interrupt() as interrupt,
-        metrics_path.open("a") as metrics_file,
-        (run_dir / "timing.jsonl").open("a") as timing_file,
-    ):
-        first_chunk, chunks = True, 0
-        while episode < config.episodes:
-            n = min(config.chunk_episodes, config.episodes - episode)
-            tic = time.perf_counter()
-            state, metrics = trainer.train_chunk(state, n)
-            metrics = jax.device_get(metrics)
-            seconds = time.perf_counter() - tic
-            failure = _first_failure(metrics, episode, seeds, losses, config.warmup_episodes)
-            rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
-            if failure:
-                bad_episode, bad_seed, key = failure
-                rows = [r for r in rows if r["episode"] < bad_episode]
-            metrics_file.writelines(json.dumps(r) + "\n" for r in rows)
-            metrics_file.flush()
-            if failure:
-                last = checkpoints.latest()
-                status = "failed"
-                message = (
-                    f"non-finite {key} at episode {bad_episode} (seed {bad_seed}); the run stopped"
-                    f" and keeps its last good checkpoint "
-                    + (f"(episode {last})" if last is not None else "(none was saved yet)")
-                )
-                break
-            timing = {
-                "episode": episode + n - 1,
-                "seconds": seconds,
-                "episodes_per_s": n / seconds,
-                "compile": first_chunk,
-            }
-            timing_file.write(json.dumps(timing) + "\n")
-            timing_file.flush()
-            first_chunk = False
-            previous, episode = episode, episode + n
-            chunks += 1
-            if max_chunks is not None and chunks >= max_chunks and episode < config.episodes:
-                interrupt.requested = True
-            bar.update(n)
-            bar.set_postfix_str(_postfix(metrics, n / seconds), refresh=False)
-            crossed = episode // config.ckpt_every > previous // config.ckpt_every
-            if crossed or episode >= config.episodes or interrupt.requested:
-                checkpoints.save(episode, state)
-            if interrupt.requested:
-                status = "interrupted"
-                message = f"interrupted at episode {episode}; resume with --resume {run_dir}"
-                break
-    bar.close()
-    checkpoints.close()
-    summary = summarise(run_dir, config, seeds, status, message)
+    episode = start
+    metrics_log, timing_log = AppendLog(metrics_path), AppendLog(timing_path)
+    bar = progress_bar(config.episodes, start, f"{config.env}/{config.algo}", progress)
+    try:
+        status, message, episode = _loop(
+            trainer,
+            config,
+            seeds,
+            run_dir,
+            state,
+            start,
+            checkpoints,
+            metrics_log,
+            timing_log,
+            bar,
+            signals,
+            max_chunks,
+        )
+    except Aborted:
+        last = checkpoints.latest()
+        message = (
+            f"aborted by a second {signals.received}; resume with --resume {run_dir} from its "
+            + (f"checkpoint at episode {last}" if last is not None else "start (no checkpoint)")
+        )
+        with contextlib.suppress(OSError, UserError):
+            summarise(run_dir, config, seeds, "aborted", message, signals.received)
+        raise
+    except OSError as e:
+        last = checkpoints.latest()
+        message = disk_error(
+            e,
+            "the run stopped and keeps its last good checkpoint "
+            + (f"(episode {last})" if last is not None else "(none was saved yet)")
+            + f"; free space and resume with --resume {run_dir}",
+        )
+        with contextlib.suppress(OSError, UserError):
+            summarise(run_dir, config, seeds, "failed", str(message))
+        raise message from None
+    finally:
+        bar.close()
+        metrics_log.close()
+        timing_log.close()
+        with contextlib.suppress(Exception):
+            checkpoints.close()
+    summary = summarise(run_dir, config, seeds, status, message, signals.received)
     if status == "failed":
         raise TrainingFailed(message)
     if status == "interrupted":
         log(f"pdgn: {message}")
     return summary
+
+
+def _loop(
+    trainer,
+    config,
+    seeds,
+    run_dir,
+    state,
+    start,
+    checkpoints,
+    metrics_log,
+    timing_log,
+    bar,
+    signals,
+    max_chunks,
+):
+    """The chunks from `start` on -> (status, message, episode reached)."""
+    losses = applicable_losses(config)
+    eta = Eta(config.episodes, config.warmup_episodes)
+    episode, first_chunk, chunks, stop = start, True, 0, False
+    while episode < config.episodes and not signals.requested:
+        n = min(config.chunk_episodes, config.episodes - episode)
+        tic = time.perf_counter()
+        state, metrics = trainer.train_chunk(state, n)
+        metrics = jax.device_get(metrics)
+        seconds = time.perf_counter() - tic
+        failure = _first_failure(metrics, episode, seeds, losses, config)
+        rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
+        if failure:
+            bad_episode, bad_seed, key = failure
+            metrics_log.append([r for r in rows if r["episode"] < bad_episode])
+            last = checkpoints.latest()
+            return (
+                "failed",
+                f"non-finite {key} at episode {bad_episode} (seed {bad_seed}); the run stopped"
+                " and keeps its last good checkpoint "
+                + (f"(episode {last})" if last is not None else "(none was saved yet)"),
+                episode,
+            )
+        metrics_log.append(rows)
+        timing_log.append(
+            [
+                {
+                    "episode": episode + n - 1,
+                    "seconds": seconds,
+                    "episodes_per_s": n / seconds,
+                    "compile": first_chunk,
+                }
+            ]
+        )
+        eta.add(episode, n, seconds, first_chunk)
+        first_chunk = False
+        previous, episode = episode, episode + n
+        chunks += 1
+        stop = max_chunks is not None and chunks >= max_chunks and episode < config.episodes
+        bar.update(n)
+        bar.set_postfix_str(
+            f"{format_eta(eta.remaining(episode))}, {_postfix(metrics, n / seconds)}",
+            refresh=False,
+        )
+        crossed = episode // config.ckpt_every > previous // config.ckpt_every
+        if crossed or episode >= config.episodes or signals.requested or stop:
+            # the rows a checkpoint covers reach the disk before it does
+            metrics_log.sync()
+            checkpoints.save(episode, state)
+        if stop:
+            break
+    if signals.requested or stop:
+        return (
+            "interrupted",
+            f"interrupted at episode {episode}; resume with --resume {run_dir}",
+            episode,
+        )
+    return "finished", "", episode
 
 
 def _postfix(metrics: dict, episodes_per_s: float) -> str:

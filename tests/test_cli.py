@@ -2,6 +2,7 @@
 traceback, and never loses what is already written."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -16,10 +17,15 @@ from pdgn_jax.cli import main
 SMOKE = ["train", "--preset", "smoke", "--seeds", "2", "--no-progress"]
 
 
-def one_line_error(capsys, argv, needle):
-    code = main(argv)
+def one_line_error(capsys, argv, needle, expect=2):
+    """Run the CLI; it must exit `expect` with one `pdgn: error:` line on stderr holding
+    `needle`. argparse exits by SystemExit: its code is checked the same way."""
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
     err = capsys.readouterr().err.strip().splitlines()
-    assert code != 0
+    assert code == expect, (code, err)
     assert len(err) == 1 and err[0].startswith("pdgn: error:"), err
     assert needle in err[0], err[0]
     return err[0]
@@ -38,21 +44,17 @@ def one_line_error(capsys, argv, needle):
         (["train", "--set", "env.radius=1"], "unknown spread env override(s) radius"),
         (["train", "--set", "gamma=1.5"], "need 0 < gamma < 1"),
         (["train", "--resume", "/nonexistent/run"], "run directory /nonexistent/run does not"),
+        (["train", "--resume", "/x", "--seeds", "2"], "drop --seeds (to change them"),
+        (["train", "--resume", "/x", "--first-seed", "0"], "drop --first-seed"),
+        (["train", "--resume", "/x", "--set", "episodes=9"], "drop --set"),
+        (["train", "--resume", "/x", "--env", "probe"], "drop --env"),
+        (["train", "--seeds", "0"], "--seeds 0: need at least one seed"),
         (["train", "--bogus"], "unrecognized arguments: --bogus"),
         (["frobnicate"], "invalid choice: 'frobnicate'"),
     ],
 )
 def test_bad_input_is_one_line(capsys, argv, needle):
-    with pytest.raises(SystemExit) if argv[-1] in ("--bogus", "frobnicate") else _noop():
-        one_line_error(capsys, argv, needle)
-
-
-class _noop:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
+    one_line_error(capsys, argv, needle)
 
 
 def test_argparse_errors_are_one_line(capsys):
@@ -95,18 +97,23 @@ def test_train_resume_and_refuse_to_overwrite(capsys, tmp_path):
     assert (out / "metrics.jsonl").read_text() == before
 
 
-def test_corrupt_checkpoint_is_reported_and_nothing_is_lost(capsys, tmp_path):
-    out = tmp_path / "run"
-    assert main([*SMOKE, "--out", str(out)]) == 0
-    latest = max((out / "checkpoints").iterdir(), key=lambda p: int(p.name))
-    for f in latest.rglob("*"):
+def corrupt(checkpoint: Path) -> None:
+    for f in checkpoint.rglob("*"):
         if f.is_file() and f.stat().st_size > 0 and "METADATA" not in f.name:
             f.write_bytes(b"garbage")
+
+
+def test_corrupt_checkpoints_are_reported_and_nothing_is_lost(capsys, tmp_path):
+    out = tmp_path / "run"
+    assert main([*SMOKE, "--out", str(out)]) == 0
+    for checkpoint in (out / "checkpoints").iterdir():  # every one: nothing to fall back to
+        corrupt(checkpoint)
     before = (out / "metrics.jsonl").read_text()
     capsys.readouterr()
     one_line_error(capsys, ["train", "--resume", str(out)], "is corrupt or does not match")
     assert (out / "metrics.jsonl").read_text() == before
     assert (out / "config.json").exists()
+    assert not (out / "checkpoints-corrupt").exists()  # nothing moved when none can be read
 
 
 def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(capsys, tmp_path):
@@ -129,14 +136,19 @@ def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(capsys, tmp_path):
     assert summary["status"] == "failed" and not summary["complete"]
     saved = sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit())
     rows = [json.loads(r) for r in (out / "metrics.jsonl").read_text().splitlines()]
-    last_row = max(r["episode"] for r in rows)
+    bad = int(line.split("at episode ")[1].split()[0])
     # the checkpoint after the clean warm-up chunk survives; none of the diverged state
-    assert saved == [3] and "(episode 3)" in line and last_row >= 2
-    assert all(r["critic_loss"] is None or r["critic_loss"] == r["critic_loss"] for r in rows)
+    assert saved == [3] and "(episode 3)" in line and bad >= 3
+    # the rows before the bad episode, all of them, and none at or after it
+    assert sorted({r["episode"] for r in rows}) == list(range(bad))
+    for r in rows:
+        for key in ("train_reward", "test_reward", "critic_loss", "actor_loss", "trr_loss"):
+            assert r[key] is None or (isinstance(r[key], float) and math.isfinite(r[key])), r
 
 
-def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
-    """A real SIGINT to the real entry point, between compiled chunks."""
+def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
+    """A real SIGTERM (a scheduler's notice) to the real entry point: it behaves like Ctrl-C
+    (tests/test_runner_faults.py sends SIGINT in-process) and exits 128 + 15."""
     out = tmp_path / "run"
     cmd = [
         sys.executable,
@@ -168,12 +180,12 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
     deadline = time.time() + 240
     while time.time() < deadline and (not timing.exists() or timing.stat().st_size == 0):
         time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=240)
-    assert proc.returncode == 130, stderr
+    assert proc.returncode == 143, stderr
     assert "Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted"
+    assert summary["status"] == "interrupted" and summary["signal"] == "SIGTERM"
     saved = [int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()]
     assert saved == [summary["episodes_done"]] and 0 < summary["episodes_done"] < 3000
     assert "resume with --resume" in stdout

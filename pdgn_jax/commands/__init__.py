@@ -2,9 +2,12 @@
 
 
 def add_run_arguments(parser, what: str) -> None:
-    """The options `train` and `experiment` share: seeds, overrides, progress."""
-    parser.add_argument("--seeds", type=int, default=5, help=f"seeds {what} (default 5)")
-    parser.add_argument("--first-seed", type=int, default=0, help="seeds are first..first+n-1")
+    """The options `train` and `experiment` share: seeds, overrides, progress.
+
+    --seeds and --first-seed default to None so that `train --resume` can tell that they were
+    given (and refuse them) from their defaults, 5 and 0 (see `seed_list`)."""
+    parser.add_argument("--seeds", type=int, help=f"seeds {what} (default 5)")
+    parser.add_argument("--first-seed", type=int, help="seeds are first..first+n-1 (default 0)")
     parser.add_argument(
         "--set",
         nargs="+",
@@ -14,3 +17,21 @@ def add_run_arguments(parser, what: str) -> None:
         help="override a config field (e.g. episodes=200) or an env setting (env.num_agents=3)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def seed_list(args) -> list[int]:
+    from pdgn_jax.errors import UserError
+
+    count = 5 if args.seeds is None else args.seeds
+    first = 0 if args.first_seed is None else args.first_seed
+    if count < 1:
+        raise UserError(f"--seeds {count}: need at least one seed")
+    return list(range(first, first + count))
+
+
+def exit_code(summary: dict) -> int:
+    """0 for a finished run; an interrupted one exits as the shell reports the signal that
+    stopped it (130 for SIGINT or a chunk budget, 143 for SIGTERM)."""
+    if summary["status"] != "interrupted":
+        return 0
+    return 143 if summary.get("signal") == "SIGTERM" else 130

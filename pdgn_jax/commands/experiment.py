@@ -1,16 +1,19 @@
 """`pdgn experiment`: every algorithm of an env's paper table, then the report.
 
 Each algorithm trains (seeds vmapped) into DIR/<algo>/; rerunning the same command skips the
-finished runs and resumes the unfinished ones, so an experiment survives interruptions.
+finished runs and resumes the unfinished ones, so an experiment survives interruptions. A run
+that fails (NaN) does not stop the others: it is reported, skipped on reruns (it would fail the
+same way: training is deterministic), and the experiment exits 1 after the report.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
-from pdgn_jax.commands import add_run_arguments
-from pdgn_jax.errors import UserError
+from pdgn_jax.commands import add_run_arguments, exit_code, seed_list
+from pdgn_jax.errors import TrainingFailed, UserError
 
 
 def add_arguments(parser) -> None:
@@ -38,38 +41,59 @@ def table_algorithms(env: str) -> tuple[str, ...]:
 def run(args) -> int:
     from pdgn_jax.commands import report
     from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
-    if args.seeds < 1:
-        raise UserError(f"--seeds {args.seeds}: need at least one seed")
+    seeds = seed_list(args)
     algos = args.algos or table_algorithms(args.env)
     train_sets, env_sets = parse_sets(args.set)
     configs = {a: resolve(args.env, a, args.preset, train_sets, env_sets) for a in algos}
-    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     out = args.out or Path("runs") / f"{args.env}-{args.preset}"
+    failed = []
     for algo, config in configs.items():
         run_dir = out / algo
-        resume = (run_dir / "config.json").exists()
-        if resume:
-            stored, stored_seeds = load_run_config(run_dir)
-            if stored != config or stored_seeds != seeds:
-                raise UserError(
-                    f"{run_dir} holds a run with another config or seeds; "
-                    "use another --out, or delete it to start over"
+        with hold(run_dir):
+            resume = (run_dir / "config.json").exists()
+            if resume:
+                stored, stored_seeds = load_run_config(run_dir)
+                if stored != config or stored_seeds != seeds:
+                    raise UserError(
+                        f"{run_dir} holds a run with another config or seeds; "
+                        "use another --out, or delete it to start over"
+                    )
+                summary = _summary(run_dir)
+                if summary.get("complete"):
+                    print(f"pdgn: {algo}: already finished in {run_dir}, skipped")
+                    continue
+                if summary.get("status") == "failed":
+                    print(
+                        f"pdgn: {algo}: failed earlier ({summary.get('message', 'no message')}),"
+                        f" skipped; delete {run_dir} to train it again"
+                    )
+                    failed.append(algo)
+                    continue
+            else:
+                prepare_run_dir(run_dir, config, seeds)
+            try:
+                summary = run_training(
+                    config, seeds, run_dir, resume=resume, progress=not args.no_progress
                 )
-            summary = _summary(run_dir)
-            if summary.get("complete"):
-                print(f"pdgn: {algo}: already finished in {run_dir}, skipped")
+            except TrainingFailed as e:
+                print(f"pdgn: {algo}: failed: {e}; going on with the other algorithms")
+                failed.append(algo)
                 continue
-        else:
-            prepare_run_dir(run_dir, config, seeds)
-        summary = run_training(config, seeds, run_dir, resume=resume, progress=not args.no_progress)
         if summary["status"] == "interrupted":
             print("pdgn: experiment interrupted; rerun the same command to continue")
-            return 130
-    if args.no_report:
-        return 0
-    return report.make_report(out)
+            return exit_code(summary)
+    code = 0 if args.no_report else report.make_report(out)
+    if failed:
+        print(
+            f"pdgn: error: {len(failed)} run(s) failed: {', '.join(failed)} (see their "
+            "summary.json; the report marks them incomplete)",
+            file=sys.stderr,
+        )
+        return code or 1
+    return code
 
 
 def _summary(run_dir: Path) -> dict:

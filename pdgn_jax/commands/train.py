@@ -5,8 +5,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from pdgn_jax.commands import add_run_arguments
+from pdgn_jax.commands import add_run_arguments, exit_code, seed_list
 from pdgn_jax.errors import UserError
+
+# what --resume refuses: the run directory's config.json already fixes each of these
+_FIXED_BY_RUN = ("env", "algo", "preset", "out", "seeds", "first_seed")
 
 
 def add_arguments(parser) -> None:
@@ -26,32 +29,36 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
     if args.resume is not None:
-        given = [f"--{k}" for k in ("env", "algo", "preset", "out") if getattr(args, k) is not None]
-        if given or args.set:
+        given = [f"--{k.replace('_', '-')}" for k in _FIXED_BY_RUN if getattr(args, k) is not None]
+        given += ["--set"] if args.set else []
+        if given:
             raise UserError(
-                f"--resume takes the run's own config; drop {' '.join(given) or '--set'}"
+                f"--resume continues the run with its own config.json; drop {' '.join(given)} "
+                "(to change them, start a new run with --out)"
             )
         config, seeds = load_run_config(args.resume)
         run_dir = args.resume
     else:
-        if args.seeds < 1:
-            raise UserError(f"--seeds {args.seeds}: need at least one seed")
+        seeds = seed_list(args)
         train_sets, env_sets = parse_sets(args.set)
         config = resolve(
             args.env or "spread", args.algo or "pdgn", args.preset or "paper", train_sets, env_sets
         )
-        seeds = list(range(args.first_seed, args.first_seed + args.seeds))
         stamp = time.strftime("%Y%m%d-%H%M%S")
         run_dir = args.out or Path("runs") / f"{config.env}-{config.algo}-{config.preset}-{stamp}"
-        prepare_run_dir(run_dir, config, seeds)
-    summary = run_training(
-        config, seeds, run_dir, resume=args.resume is not None, progress=not args.no_progress
-    )
+    # one lock from config.json to summary.json: no second process can slip in between
+    with hold(run_dir):
+        if args.resume is None:
+            prepare_run_dir(run_dir, config, seeds)
+        summary = run_training(
+            config, seeds, run_dir, resume=args.resume is not None, progress=not args.no_progress
+        )
     if summary["status"] == "interrupted":
-        return 130
+        return exit_code(summary)
     finals = ", ".join("-" if v is None else f"{v:.2f}" for v in summary["final_test_reward"])
     print(f"pdgn: done: {run_dir} (final test reward per seed: {finals})")
     return 0

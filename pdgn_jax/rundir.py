@@ -1,0 +1,255 @@
+"""A run directory's files (docs/run-format.md) and what keeps them valid under kills, full
+disks and a second process ("Guarantees" there): atomic rewrites, appends that leave no partial
+row, a reader that drops a torn last line, and the lock that admits one process per directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import json
+import os
+import socket
+from collections.abc import Sequence
+from pathlib import Path
+
+from pdgn_jax.config import TrainConfig
+from pdgn_jax.errors import UserError
+
+LOCK_NAME = "pdgn.lock"
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view) :]
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Replace `path` by `text` so that a reader (or a kill) sees the old file or the new one,
+    never a truncated one: write a sibling, fsync it, rename it over, fsync the directory."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            _write_all(fd, text.encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class AppendLog:
+    """A JSON-lines file appended a chunk of rows at a time. A failed write (a full disk) is cut
+    back to the last whole row, so the file never ends in a partial row it would then keep."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+
+    def append(self, rows: list[dict]) -> None:
+        if not rows:
+            return
+        end = os.fstat(self.fd).st_size
+        try:
+            _write_all(self.fd, "".join(json.dumps(r) + "\n" for r in rows).encode())
+        except OSError:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self.fd, end)
+            raise
+
+    def sync(self) -> None:
+        os.fsync(self.fd)
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+def read_jsonl(path: Path) -> tuple[list[dict], bool]:
+    """(rows, torn): the rows of a JSON-lines file and whether a torn last line was dropped.
+
+    A kill during an append can leave the last line cut short (no newline, or not JSON); that row
+    lies past the last checkpoint and is recomputed on resume. A bad line before the last one
+    cannot come from a kill: it is corruption, reported as a one-line error."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return [], False
+    lines = data.split(b"\n")
+    # a file of whole lines ends in "\n", so its split ends in b""; anything else is a torn line
+    torn = lines.pop() != b""
+    rows = []
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise UserError(
+                f"{path} line {number} is not valid JSON: the file is corrupt (a kill can only "
+                "tear its last line)"
+            ) from None
+    return rows, torn
+
+
+def disk_error(e: OSError, what: str) -> UserError:
+    """A failed write as one line: which file, why, and what was kept."""
+    reason = "the disk is full" if e.errno in (errno.ENOSPC, errno.EDQUOT) else e.strerror
+    where = f" ({e.filename})" if e.filename else ""
+    return UserError(f"cannot write{where}: {reason or e}; {what}")
+
+
+# Locks this process holds, by run directory: train takes one before writing config.json and
+# run_training takes it again; flock would refuse the second open file of the same process.
+_held: dict[Path, list] = {}
+
+
+@contextlib.contextmanager
+def hold(run_dir: Path, log=print):
+    """Hold `run_dir`'s lock (DIR/pdgn.lock, an flock the kernel releases when the owner dies,
+    even by kill -9); a live owner -> UserError naming its pid."""
+    key = Path(run_dir).absolute()
+    if key in _held:
+        _held[key][1] += 1
+        try:
+            yield
+        finally:
+            _held[key][1] -= 1
+        return
+    key.mkdir(parents=True, exist_ok=True)
+    path = key / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        owner = os.pread(fd, 200, 0).decode(errors="replace").strip() or "unknown"
+        os.close(fd)
+        raise UserError(
+            f"{run_dir} is in use by another pdgn process (pid {owner}, per {path}); "
+            "wait for it to finish or stop it first"
+        ) from None
+    # an owner that exits cleanly empties the file; a pid left in it died without doing so
+    stale = os.pread(fd, 200, 0).decode(errors="replace").strip()
+    if stale:
+        log(
+            f"pdgn: took over the lock of {run_dir} left by pid {stale}, which is no longer running"
+        )
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+    _held[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _held[key]
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a JSON-lines file; a torn last line (a kill during a write) is dropped."""
+    return read_jsonl(path)[0]
+
+
+def summarise(
+    run_dir: Path, config: TrainConfig, seeds, status: str, message: str = "", signal_name=None
+) -> dict:
+    """summary.json (written atomically) from what metrics.jsonl holds."""
+    rows = read_rows(run_dir / "metrics.jsonl")
+    done = 1 + max((r["episode"] for r in rows), default=-1)
+    finals, final_episode = [], None
+    for seed in seeds:
+        evals = [r for r in rows if r["seed"] == seed and r["test_reward"] is not None]
+        finals.append(evals[-1]["test_reward"] if evals else None)
+        if evals:
+            final_episode = evals[-1]["episode"]
+    summary = {
+        "env": config.env,
+        "algo": config.algo,
+        "preset": config.preset,
+        "seeds": list(seeds),
+        "episodes_total": config.episodes,
+        "episodes_done": done,
+        "complete": done >= config.episodes and status == "finished",
+        "status": status,
+        "final_eval_episode": final_episode,
+        "final_test_reward": finals,
+    }
+    if message:
+        summary["message"] = message
+    if signal_name:
+        summary["signal"] = signal_name
+    write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def prepare_run_dir(run_dir: Path, config: TrainConfig, seeds: Sequence[int]) -> None:
+    """A new run directory with its config.json; never overwrites an existing run."""
+    run_dir = Path(run_dir)
+    with hold(run_dir):
+        if (run_dir / "config.json").exists():
+            raise UserError(
+                f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose "
+                "another --out"
+            )
+        payload = {**config.to_json(), "seeds": list(seeds)}
+        try:
+            write_atomic(run_dir / "config.json", json.dumps(payload, indent=2) + "\n")
+        except OSError as e:
+            raise disk_error(e, "no run was started") from None
+
+
+def load_run_config(run_dir: Path) -> tuple[TrainConfig, list[int]]:
+    if not run_dir.is_dir():
+        raise UserError(f"run directory {run_dir} does not exist")
+    path = run_dir / "config.json"
+    try:
+        payload = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise UserError(f"{run_dir} is not a run directory (no config.json)") from None
+    except json.JSONDecodeError as e:
+        raise UserError(f"{path} is not valid JSON ({e.msg} at line {e.lineno})") from None
+    seeds = payload.pop("seeds", None)
+    if not isinstance(seeds, list) or not seeds:
+        raise UserError(f"{path} has no list of seeds")
+    return TrainConfig.from_json(payload), [int(s) for s in seeds]
+
+
+def first_checkpoint_episode(config: TrainConfig) -> int:
+    """The episode of a run's first checkpoint: the end of the first chunk that reaches
+    ckpt_every (or the end of the run). Rows at or past it mean a checkpoint was saved."""
+    chunk = config.chunk_episodes
+    return min(config.episodes, -(-config.ckpt_every // chunk) * chunk)
+
+
+def restart_without_checkpoint(run_dir: Path, config: TrainConfig, rows: list[dict], log):
+    """--resume found no checkpoint: start from episode 0 only if that loses nothing that a
+    checkpoint would have kept (a kill before the first one); otherwise refuse."""
+    reached = max((r["episode"] for r in rows), default=-1)
+    first = first_checkpoint_episode(config)
+    if reached >= first:
+        raise UserError(
+            f"{run_dir} has no checkpoint although its metrics reach episode {reached} (the first "
+            f"checkpoint is saved at episode {first}): its checkpoints were removed; refusing to "
+            "start over — delete the directory or choose another --out to train afresh"
+        )
+    log(
+        f"pdgn: {run_dir} has no checkpoint yet (its first is at episode {first}); starting "
+        f"from episode 0" + (f", recomputing its {reached + 1} episodes" if rows else "")
+    )
