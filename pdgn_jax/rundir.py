@@ -132,9 +132,12 @@ def hold(run_dir: Path, log=print):
         finally:
             _held[key][1] -= 1
         return
-    key.mkdir(parents=True, exist_ok=True)
     path = key / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        key.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise disk_error(e, f"cannot use {run_dir} as a run directory") from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
