@@ -65,12 +65,14 @@ def test_second_signal_aborts_and_leaves_a_valid_summary(
 
     monkeypatch.setattr(Trainer, "train_chunk", chunk_then_two_signals)
     out = tmp_path / "run"
+    handler = signal.getsignal(signum)
     assert main([*SMOKE, "--out", str(out)]) == code
+    assert signal.getsignal(signum) is handler  # the run's handlers are gone after it
     assert "aborted without saving" in capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "aborted" and not summary["complete"]
     assert summary["signal"] == signal.Signals(signum).name
-    assert signal.getsignal(signum) is not None and not leftovers(out)
+    assert not leftovers(out)
     monkeypatch.undo()
     assert resume(out) == 0  # and the run goes on from what it had
 
