@@ -266,8 +266,9 @@ def main() -> int:
         text=True,
         cwd=ROOT,
     )
-    time.sleep(0.5)
-    while first.poll() is None and not (run_dir / "pdgn.lock").stat().st_size:
+    # the killed run left its pid in the lock file: wait until the first resume owns it
+    lock = run_dir / "pdgn.lock"
+    while first.poll() is None and not lock.read_text().startswith(str(first.pid)):
         time.sleep(0.05)
     second = subprocess.run(
         [sys.executable, "-m", "pdgn_jax", "train", "--resume", str(run_dir), "--no-progress"],
