@@ -162,16 +162,16 @@ def _same(run_dir: Path, reference: Path) -> tuple[bool, str]:
 
 
 def _resume(run_dir: Path, rng: random.Random, env, chunk_s: float, log) -> str:
-    """Resume until finished, killing the first resume again with probability 1/3."""
+    """Resume to the end, killing the first resume again with probability 1/3; the resume that
+    is not killed must succeed at its first try."""
     argv = ["train", "--resume", str(run_dir), "--no-progress"]
     if rng.random() < 1 / 3:
         phase, nth, frac = rng.choice(PHASES), rng.randint(1, 3), rng.random()
         out = _run(argv, phase, nth, frac, env)
         log(f"    resume killed again in {phase} #{nth} at {frac:.2f}: rc {out.returncode}")
-    for _ in range(3):
-        out = _run(argv, env=env)
-        if out.returncode == 0:
-            return "ok"
+    out = _run(argv, env=env)
+    if out.returncode == 0:
+        return "ok"
     return f"resume failed: rc {out.returncode}: {out.stderr.strip()[-300:]}"
 
 
@@ -201,14 +201,22 @@ def main() -> int:
         lines.append(text)
 
     tic = time.time()
+    # Every trial starts 2-3 processes of the same program: JAX's persistent compilation cache
+    # spares the recompiles (the same executables, so the same numbers: the comparison checks it)
+    env = {
+        **os.environ,
+        "JAX_COMPILATION_CACHE_DIR": str(work / "jax-cache"),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+        "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
+    }
     reference = work / "reference"
-    out = _run([*TRAIN, "--out", str(reference)])
+    out = _run([*TRAIN, "--out", str(reference)], env=env)
     if out.returncode != 0:
         print(out.stderr, file=sys.stderr)
         return 1
     timing = [json.loads(r) for r in (reference / "timing.jsonl").read_text().splitlines()]
     chunk_s = sorted(t["seconds"] for t in timing if not t["compile"])[len(timing) // 2]
-    env = {**os.environ, "FAULTS_CHUNK_S": f"{chunk_s:.3f}", "FAULTS_SAVE_S": "0.15"}
+    env.update(FAULTS_CHUNK_S=f"{chunk_s:.3f}", FAULTS_SAVE_S="0.15")
     seconds = time.time() - tic
     log(f"reference run: {len(timing)} chunks, median chunk {chunk_s:.3f} s, {seconds:.0f} s")
 
@@ -219,7 +227,9 @@ def main() -> int:
         chunks = len(timing)
         # how many times the phase happens in a run: pick one occurrence (the summary.json
         # rewrite happens once, at the end)
-        occurrences = {"chunk": chunks, "checkpoint": chunks // 2, "metrics": chunks, "rewrite": 1}
+        # rewrites in a fresh run: metrics.jsonl and timing.jsonl (emptied at the start), then
+        # summary.json at the end; config.json is left alone (see child)
+        occurrences = {"chunk": chunks, "checkpoint": chunks // 2, "metrics": chunks, "rewrite": 3}
         nth, frac = rng.randint(1, occurrences[phase]), rng.random()
         run_dir = work / f"kill{trial:02d}"
         killed = _run([*TRAIN, "--out", str(run_dir)], phase, nth, frac, env)
@@ -239,6 +249,7 @@ def main() -> int:
             stderr=subprocess.PIPE,
             text=True,
             cwd=ROOT,
+            env=env,
         )
         timing_path = run_dir / "timing.jsonl"
         while proc.poll() is None and not (timing_path.exists() and timing_path.stat().st_size):
@@ -265,17 +276,21 @@ def main() -> int:
         stderr=subprocess.PIPE,
         text=True,
         cwd=ROOT,
+        env=env,
     )
     # the killed run left its pid in the lock file: wait until the first resume owns it
     lock = run_dir / "pdgn.lock"
     while first.poll() is None and not lock.read_text().startswith(str(first.pid)):
         time.sleep(0.05)
+    first.send_signal(signal.SIGSTOP)  # alive but stalled: it cannot finish before the second
     second = subprocess.run(
         [sys.executable, "-m", "pdgn_jax", "train", "--resume", str(run_dir), "--no-progress"],
         capture_output=True,
         text=True,
         cwd=ROOT,
+        env=env,
     )
+    first.send_signal(signal.SIGCONT)
     first.communicate(timeout=600)
     refused = second.returncode == 2 and "in use by another pdgn process" in second.stderr
     same, why = _same(run_dir, reference)
