@@ -1,5 +1,6 @@
-"""The target-engagement env (SPEC §5.2): kinematics, fire control, Table 1 rewards, reallocation,
-observation layout, spawn constraints, robustness and the SPEC §3 contract."""
+"""The target-engagement env (SPEC §5.2): kinematics, reallocation, observation layout, spawn
+constraints, robustness and the SPEC §3 contract. Fire control: test_engagement_fire.py; Table 1
+rewards: test_engagement_rewards.py; shared env and states: engagement_helpers.py."""
 
 import math
 
@@ -10,78 +11,35 @@ import pytest
 
 import envs_jax
 from envs_jax import AutoReset, ConfigError, HybridAction
-from envs_jax import engagement_rewards as rw
 from envs_jax.engagement import REWARD_TERMS
 from envs_jax.engagement_dynamics import authorization, unicycle_step
 from envs_jax.engagement_obs import observe
-from envs_jax.fire import FRATRICIDE, HIT, MISS, NO_FIRE, ray_circle_entry
+from envs_jax.fire import HIT, MISS
 
-KEY = jax.random.PRNGKey(0)
-# A tiny, deterministic env for constructed states: targets do not random-walk.
-SMALL = dict(
-    num_agents=6,
-    num_targets=2,
-    target_hp=(3, 2),
-    demand=(3, 2),
-    num_obstacles=2,
-    max_steps=20,
-    target_accel_std=0.0,
-)
-ENV = envs_jax.make("engagement", **SMALL)
-STEP_TRACES = []  # one entry per trace of STEP (a Python side effect runs only while tracing)
-
-
-def _counted_step(key, state, act):
-    STEP_TRACES.append(1)
-    return ENV.step(key, state, act)
-
-
-STEP = jax.jit(_counted_step)
-RESET = jax.jit(ENV.reset)
-FAR = [(40.0, 5.0 + 6 * i) for i in range(6)]  # parking spots: > R_com apart, far from the action
-
-
-def make_state(env=ENV, agents=None, heading=None, speed=None, targets=None, **fields):
-    """A reset state with the given agents/targets/obstacles; the rest parked far away."""
-    _, s = RESET(KEY) if env is ENV else jax.jit(env.reset)(KEY)
-    n = env.num_agents
-    pos = np.array(FAR[:n] if n <= len(FAR) else s.agent_pos)
-    for i, p in (agents or {}).items():
-        pos[i] = p
-    head = np.zeros(n) if heading is None else np.asarray(heading, float)
-    spd = np.full(n, env.config.v_min) if speed is None else np.asarray(speed, float)
-    s = s.replace(
-        agent_pos=jnp.asarray(pos, jnp.float32),
-        agent_heading=jnp.asarray(head, jnp.float32),
-        agent_speed=jnp.asarray(spd, jnp.float32),
-        obstacle_pos=jnp.array([[45.0, 45.0], [45.0, 38.0]]),
-        obstacle_radius=jnp.array([1.0, 1.0]),
-        target_vel=jnp.zeros((env.config.num_targets, 2)),
+try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
+    from tests.engagement_helpers import (
+        ENV,
+        KEY,
+        RESET,
+        SMALL,
+        STEP,
+        STEP_TRACES,
+        TURN0,
+        kill_target_0,
+        make_state,
     )
-    if targets is None:  # out of the way of everything the tests construct
-        targets = [(5.0, 45.0), (15.0, 45.0)][: env.config.num_targets]
-    s = s.replace(target_pos=jnp.asarray(targets, jnp.float32))
-    return env.with_graph(s.replace(**{k: jnp.asarray(v) for k, v in fields.items()}))
-
-
-def action(kind, param, n=6):
-    """kind i32[N]; param: the chosen kind's parameter f[N] (copied into every column)."""
-    param = jnp.asarray(param, jnp.float32)
-    return HybridAction(jnp.asarray(kind, jnp.int32), jnp.tile(param[:, None], (1, 3)))
-
-
-TURN0 = action([1] * 6, [0.0] * 6)  # go straight: turn at rate 0
-
-
-def fire_only(i, phi=0.0):
-    kind = [1] * 6
-    kind[i] = 2
-    param = [0.0] * 6
-    param[i] = phi
-    return action(kind, param)
-
-
-# CONTRACT ----------------------------------------------------------------------------------------
+except ModuleNotFoundError:
+    from engagement_helpers import (
+        ENV,
+        KEY,
+        RESET,
+        SMALL,
+        STEP,
+        STEP_TRACES,
+        TURN0,
+        kill_target_0,
+        make_state,
+    )
 
 
 def test_default_attributes_match_the_paper():
@@ -150,34 +108,6 @@ def test_step_outputs_shapes_and_the_stored_graph():
     assert int(s2.t) == 1
 
 
-def test_reward_terms_and_total_by_hand():
-    # Agent 0 at (10, 10) fires along +x at target 0 (16, 10; surface 4.5 m away): a hit. Agent 2,
-    # also assigned to target 0, flies at it from the other side; agent 3 fires at nothing. An
-    # obstacle (r 1) stands 2.5 m from agent 0's post-step position (10.25, 10).
-    assignment = jnp.array([0, -1, 0, -1, -1, -1])
-    s = make_state(
-        agents={0: (10.0, 10.0), 2: (26.0, 10.0)},
-        heading=[0.0, 0, math.pi, 0, 0, 0],
-        targets=[(16.0, 10.0), (15.0, 45.0)],
-        assignment=assignment,
-    )
-    s = s.replace(obstacle_pos=jnp.array([[10.25, 12.5], [45.0, 38.0]]))
-    _, _, r, _, info = STEP(KEY, s, action([2, 1, 1, 2, 1, 1], [0.0] * 6))
-    assert info["fire_outcome"].tolist() == [HIT, NO_FIRE, NO_FIRE, MISS, NO_FIRE, NO_FIRE]
-    want = {
-        "r_orientation": [0.2, 0, 0.2, 0, 0, 0],  # both head straight at the target
-        "r_approach": [-0.5 * 5.75, 0, -0.5 * 9.75, 0, 0, 0],
-        # continuous reading, obstacle zone [1, 3]: −5·(5 + 1 − 2·2.5)/(5 − 1)
-        "r_clearance": [-1.25, 0, 0, 0, 0, 0],
-        # T_0 = {0, 2} at azimuths π and 0 seen from the target: 2·(1 − cos π)/(N_d − 1 = 2)
-        "r_hit": [2.0, 0, 0, 0, 0, 0],
-        "r_miss": [0, 0, 0, -2.0, 0, 0],
-    }
-    for k in REWARD_TERMS:
-        np.testing.assert_allclose(info[k], want.get(k, [0.0] * 6), atol=1e-5, err_msg=k)
-    np.testing.assert_allclose(r, [0.2 - 2.875 - 1.25 + 2, 0, 0.2 - 4.875, -2, 0, 0], atol=1e-5)
-
-
 def test_float64_end_to_end_under_x64():
     # eval_shape traces reset and step under x64 without compiling them again
     with jax.enable_x64(True):
@@ -194,7 +124,7 @@ def test_float64_end_to_end_under_x64():
 def test_no_retrace_when_targets_die():
     # Feeding step's own output back in, across both destructions and past the end, must reuse
     # the one trace: the state keeps its shapes, dtypes and weak types when targets die.
-    s, fire = _kill_target_0(ENV)
+    s, fire = kill_target_0(ENV)
     s = s.replace(target_hp=jnp.array([1, 1]), target_pos=jnp.array([[13.0, 10.0], [10.0, 13.0]]))
     s = ENV.with_graph(s)
     STEP(KEY, s, fire)  # traced here at the latest
@@ -272,129 +202,11 @@ def test_agents_are_kept_in_the_map_and_turned_back():
     assert math.sin(float(s2.agent_heading[1])) > 0
 
 
-# FIRE --------------------------------------------------------------------------------------------
-
-
-def test_ray_circle_entry_matches_dense_sampling():
-    rng = np.random.default_rng(1)
-    n, c = 100, 5
-    origin = rng.uniform(0, 10, (n, 2))
-    ang = rng.uniform(-np.pi, np.pi, n)
-    direction = np.stack([np.cos(ang), np.sin(ang)], 1)
-    center = rng.uniform(0, 10, (c, 2))
-    radius = rng.uniform(0.2, 2, c)
-    got = np.asarray(
-        ray_circle_entry(
-            jnp.asarray(origin), jnp.asarray(direction), 5.0, jnp.asarray(center),
-            jnp.asarray(radius), jnp.ones((n, c), bool),
-        )
-    )  # fmt: skip
-    s = np.linspace(0, 5, 4001)
-    pts = origin[:, None, None, :] + s[None, :, None, None] * direction[:, None, None, :]
-    inside = np.linalg.norm(pts - center[None, None], axis=-1) <= radius[None, None]  # [n, S, c]
-    first = np.where(inside.any(1), s[np.argmax(inside, axis=1)], np.inf)
-    # a ray starting inside a circle meets it only if it points into it: u·(c − o) > 0
-    into = np.einsum("nk,nck->nc", direction, center[None] - origin[:, None]) > 0
-    starts_in = np.linalg.norm(origin[:, None] - center[None], axis=-1) < radius[None]
-    assert starts_in.sum() >= 5 and (starts_in & into).any() and (starts_in & ~into).any()
-    first = np.where(starts_in & ~into, np.inf, first)
-    assert np.array_equal(np.isfinite(got), np.isfinite(first))
-    fin = np.isfinite(got)
-    np.testing.assert_allclose(got[fin], first[fin], atol=5 / 4000 + 1e-5)
-
-
-def test_a_ray_from_inside_a_circle_hits_it_only_pointing_in():
-    # unit circle at the origin; rays from inside (aiming in, out), the centre, the rim (in, out)
-    o = jnp.array([[0.5, 0.0], [0.5, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
-    ang = jnp.array([math.pi, 0.0, 0.3, math.pi, 0.0])
-    u = jnp.stack([jnp.cos(ang), jnp.sin(ang)], axis=-1)
-    got = jax.jit(ray_circle_entry)(o, u, 5.0, jnp.zeros((1, 2)), 1.0, jnp.ones((5, 1), bool))[:, 0]
-    assert got.tolist() == [0.0, math.inf, math.inf, 0.0, math.inf]
-    # in the env: agent 0 stands 1 m from target 0's centre (inside R_task = 1.5), aiming away
-    # (a miss: nothing else on the ray) or at it (a hit)
-    for heading, want in ((0.0, MISS), (math.pi, HIT)):
-        s = make_state(agents={0: (21.0, 20.0)}, heading=[heading] + [0] * 5,
-                       targets=[(20.0, 20.0), (30.0, 40.0)])  # fmt: skip
-        _, _, _, _, info = STEP(KEY, s, fire_only(0))
-        assert int(info["fire_outcome"][0]) == want
-
-
-@pytest.mark.parametrize(
-    "friend, expected",
-    [((13.0, 10.0), HIT), ((11.5, 10.0), FRATRICIDE)],  # target surface at 2.5 m, friend at 2.9/1.4
-)
-def test_first_thing_on_the_ray_decides(friend, expected):
-    s = make_state(agents={0: (10.0, 10.0), 1: friend}, targets=[(14.0, 10.0), (30.0, 30.0)])
-    _, s2, r, _, info = STEP(KEY, s, fire_only(0))
-    assert int(info["fire_outcome"][0]) == expected
-    assert np.all(np.asarray(info["fire_outcome"][1:]) == NO_FIRE)
-    if expected == HIT:
-        assert s2.target_hp.tolist() == [2, 2] and int(info["hit_target"][0]) == 0
-        assert float(info["r_fratricide"][0]) == 0.0 and float(info["r_miss"][0]) == 0.0
-    else:
-        assert s2.target_hp.tolist() == [3, 2]
-        assert float(info["r_fratricide"][0]) == -10.0 and float(info["r_hit"][0]) == 0.0
-    assert float(info["r_fratricide"][1]) == 0.0  # the victim is not penalised
-
-
-@pytest.mark.parametrize(
-    "case",
-    ["aim_offset_hits", "no_offset_misses", "obstacle_blocks", "out_of_range", "unauthorised"],
-)
-def test_hits_and_misses(case):
-    d = 3.0 / math.sqrt(2)
-    target = {"out_of_range": (16.6, 10.0)}.get(case, (13.0, 10.0))
-    if case in ("aim_offset_hits", "no_offset_misses"):
-        target = (10.0 + d, 10.0 + d)  # at 45°: perpendicular offset 2.12 > R_task for φ = 0
-    shooter = 4 if case == "unauthorised" else 0  # agent 4 is type 2: target 0 only
-    s = make_state(agents={shooter: (10.0, 10.0)}, targets=[(30.0, 30.0), target])
-    if case == "obstacle_blocks":
-        s = s.replace(obstacle_pos=jnp.array([[11.6, 10.0], [45.0, 38.0]]))
-    phi = math.pi / 4 if case == "aim_offset_hits" else 0.0
-    _, s2, _, _, info = STEP(KEY, s, fire_only(shooter, phi))
-    outcome = int(info["fire_outcome"][shooter])
-    if case == "aim_offset_hits":
-        assert outcome == HIT and s2.target_hp.tolist() == [3, 1]
-    else:
-        assert outcome == MISS and s2.target_hp.tolist() == [3, 2]
-        assert float(info["r_miss"][shooter]) == -2.0
-
-
-def test_hp_never_negative_and_a_dead_target_is_ignored():
-    # target 1 (HP 2) is hit by three shooters at once: HP 0, not −1, and destroyed. The
-    # shooters stand at azimuths 0, π/2, 5π/4 so that no ray meets another shooter.
-    t = np.array([20.0, 20.0])
-    agents = {0: (22.0, 20.0), 1: (20.0, 22.0), 2: (18.6, 18.6)}
-    heading = [math.pi, -math.pi / 2, math.pi / 4, 0, 0, 0]
-    s = make_state(agents=agents, heading=heading, targets=[(30.0, 40.0), t])
-    fire3 = action([2, 2, 2, 1, 1, 1], [0.0] * 6)
-    _, s2, _, _, info = STEP(KEY, s, fire3)
-    assert info["fire_outcome"][:3].tolist() == [HIT] * 3
-    assert s2.target_hp.tolist() == [3, 0] and s2.target_alive.tolist() == [True, False]
-    assert int(info["targets_destroyed"]) == 1
-    # the dead target is no longer on the ray: now a miss, HP stays 0
-    s3 = ENV.with_graph(s2.replace(agent_pos=s.agent_pos, agent_heading=s.agent_heading))
-    _, s4, _, _, info = STEP(KEY, s3, fire3)
-    assert info["fire_outcome"][:3].tolist() == [MISS] * 3 and s4.target_hp.tolist() == [3, 0]
-
-
 # REALLOCATION (Algorithm 2; the mission rally: test_engagement_motion.py) ---------------------
 
 
-def _kill_target_0(env):
-    """A state where agent 0 destroys target 0 (HP 1) this step, and the action doing it."""
-    s = make_state(
-        env,
-        agents={0: (10.0, 10.0)},
-        targets=[(13.0, 10.0), (30.0, 20.0)],
-        target_hp=jnp.array([1, 2]),
-        assignment=jnp.array([0, 0, 0, 1, 0, 0]),
-    )
-    return s, fire_only(0)
-
-
 def test_a_destroyed_target_triggers_exactly_one_reallocation():
-    s, fire = _kill_target_0(ENV)
+    s, fire = kill_target_0(ENV)
     flags = []
     _, s, _, _, info = STEP(KEY, s, fire)
     flags.append(bool(info["reallocated"]))
@@ -415,147 +227,13 @@ def test_no_reallocation_without_a_destruction():
 
 
 def test_terminated_state_keeps_stepping_finitely():
-    s, fire = _kill_target_0(ENV)
+    s, fire = kill_target_0(ENV)
     s = s.replace(target_hp=jnp.array([1, 0]), target_alive=jnp.array([True, False]))
     _, s, r, done, info = STEP(KEY, s, fire)
     assert bool(info["terminated"]) and bool(done) and not bool(info["reallocated"])
     for t in range(3):
         obs, s, r, done, info = STEP(jax.random.fold_in(KEY, t), s, ENV.sample_action(KEY))
         assert bool(info["terminated"]) and np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
-
-
-# TABLE 1 REWARDS ---------------------------------------------------------------------------------
-
-
-def test_orientation_and_approach_by_hand():
-    dtheta = jnp.array([0.0, math.pi / 4 - 1e-6, math.pi / 2, math.pi])
-    r = rw.orientation_reward(dtheta, jnp.ones(4, bool))
-    np.testing.assert_allclose(r, [0.2, 0.2, 0.2 * (1 - 1 / 3), 0.0], atol=1e-6)
-    np.testing.assert_allclose(rw.approach_reward(jnp.array([7.0]), jnp.array([True])), [-3.5])
-    # in the env, on the post-step state: agent 0 moves 0.25 m towards a target 10 m ahead of it
-    s = make_state(
-        agents={0: (10.0, 10.0), 1: (10.0, 20.0)},
-        heading=[0.0, 0.0, 0, 0, 0, 0],
-        targets=[(20.25, 10.0), (10.25, 30.0)],
-        assignment=jnp.array([0, 1, 0, 1, 0, 0]),
-    )
-    _, _, _, _, info = STEP(KEY, s, TURN0)
-    assert float(info["r_approach"][0]) == pytest.approx(-5.0, abs=1e-5)
-    assert float(info["r_orientation"][0]) == pytest.approx(0.2)
-    # agent 1 ends at (10.25, 20): target straight up, Δθ = π/2 -> 0.2·(1 − 1/3)
-    assert float(info["r_approach"][1]) == pytest.approx(-5.0, abs=1e-5)
-    assert float(info["r_orientation"][1]) == pytest.approx(0.4 / 3, abs=1e-6)
-
-
-def test_collision_reward_by_hand():
-    # agents 2, 3 0.5 m apart (−2 each); 4, 5 0.1 m apart (floored at 0.2: −5 each)
-    agents = {2: (20.0, 10.0), 3: (20.0, 10.5), 4: (20.0, 30.0), 5: (20.0, 30.1)}
-    s = make_state(agents=agents)
-    _, _, _, _, info = STEP(KEY, s, TURN0)  # same heading and speed: spacing unchanged
-    np.testing.assert_allclose(info["r_collision"], [0, 0, -2, -2, -5, -5], rtol=1e-4)
-    # and at 1.5 m nothing
-    pos = jnp.array([[0.0, 0.0], [1.5, 0.0]])
-    nb, mask = envs_jax.knn_graph(pos, 7, 3.0)
-    np.testing.assert_allclose(rw.collision_reward(pos, nb, mask), [0.0, 0.0])
-
-
-def test_clearance_reward_by_hand():
-    # obstacle radius 2 at (30, 30): zone [2, 3.5]; post-step agent distances 3, 1, 4, 2
-    agents = {0: (32.75, 30.0), 1: (30.75, 30.0), 2: (33.75, 30.0), 3: (31.75, 30.0)}
-    s = make_state(agents=agents)
-    s = s.replace(
-        obstacle_pos=jnp.array([[30.0, 30.0], [45, 38]]), obstacle_radius=jnp.array([2.0, 1.0])
-    )
-    _, _, _, _, info = STEP(KEY, s, TURN0)
-    # default reading, continuous: −5·(R_hit + R_j − 2D)/(R_hit − R_j) = −5·(7 − 2D)/3
-    np.testing.assert_allclose(info["r_clearance"][:4], [-5 / 3, -5.0, 0.0, -5.0], atol=1e-5)
-
-
-@pytest.mark.parametrize(
-    "reading, want",
-    [
-        # R_j = 1.5, R_hit = 5: zone [1.5, 3.25]; D = 1.49 (inside), 1.5 (surface), 2.5, 3.25, 3.3
-        ("continuous", [-5.0, -5.0, -5 * 1.5 / 3.5, 0.0, 0.0]),  # −5·(6.5 − 2D)/3.5
-        ("literal", [-5.0, -2.5, -5 * 0.75 / 3.5, 0.0, 0.0]),  # −5·(3.25 − D)/3.5
-    ],
-)
-def test_clearance_readings_by_hand(reading, want):
-    env = envs_jax.make("engagement", **SMALL, clearance_reading=reading)
-    pos = jnp.array([[1.49, 0.0], [1.5, 0.0], [2.5, 0.0], [3.25, 0.0], [3.3, 0.0]])
-    centers, radii = jnp.array([[0.0, 0.0]]), jnp.array([1.5])
-
-    @jax.jit  # one small compile (eager ops would compile one by one)
-    def clearance(s):
-        alive, dead = (rw.clearance_reward(pos, centers, radii, jnp.array([v]), reading=reading)
-                       for v in (True, False))  # fmt: skip
-        in_env = env._motion_rewards(s, s.neighbors, s.neighbor_mask)["r_clearance"]
-        return alive, dead, in_env
-
-    # in the env: agent 0 on target 0's surface (D = 1.5)
-    s = make_state(agents={0: (21.5, 20.0)}, targets=[(20.0, 20.0), (30.0, 40.0)])
-    alive, dead, in_env = clearance(s)
-    np.testing.assert_allclose(alive, want, atol=1e-5)
-    np.testing.assert_array_equal(dead, 0.0)  # a dead target does not count
-    assert float(in_env[0]) == pytest.approx(want[1], abs=1e-5)  # the env passes its setting on
-
-
-@pytest.mark.parametrize("hp", [3, 1])  # 3: exactly killed; 1: overkill, every hit still paid
-def test_hit_and_coordinated_rewards_by_hand(hp):
-    # three attackers of target 0 (N_d = 3) at azimuths 0, π/2, π, 2 m out, all firing inwards.
-    agents = {0: (22.0, 20.0), 1: (20.0, 22.0), 2: (18.0, 20.0)}
-    heading = [math.pi, -math.pi / 2, 0.0, 0, 0, 0]
-    s = make_state(
-        agents=agents,
-        heading=heading,
-        targets=[(20.0, 20.0), (30.0, 40.0)],
-        assignment=jnp.array([0, 0, 0, 1, 1, 1]),
-        target_hp=jnp.array([hp, 2]),
-    )
-    _, s2, _, _, info = STEP(KEY, s, action([2, 2, 2, 1, 1, 1], [0.0] * 6))
-    assert info["fire_outcome"][:3].tolist() == [HIT] * 3 and s2.target_hp.tolist() == [0, 2]
-    assert int(info["targets_destroyed"]) == 1 and bool(info["reallocated"])
-    # r_hit = 2·Σ_j (1 − cos(θ_i − θ_j)) / (N_d − 1): agent 0: (1 + 2)·2/2 = 3; agent 1: 2
-    np.testing.assert_allclose(info["r_hit"], [3.0, 2.0, 3.0, 0, 0, 0], atol=1e-5)
-    # neighbours within R_com = 3: 0–1 and 1–2 (2.83 m), not 0–2 (4 m); 2/N_d per hitting one
-    np.testing.assert_allclose(info["r_coordinated"], [2 / 3, 4 / 3, 2 / 3, 0, 0, 0], atol=1e-6)
-
-
-def test_hit_reward_is_zero_for_a_lone_attacker_and_pays_only_hits():
-    pos = jnp.array([[3.0, 0.0], [0.0, 3.0]])
-    targets = jnp.array([[0.0, 0.0], [10.0, 10.0]])
-    outcome = jnp.array([HIT, MISS])
-    r = rw.hit_reward(
-        outcome, jnp.array([0, -1]), pos, targets, jnp.array([0, 1]), jnp.array([5, 5])
-    )
-    np.testing.assert_array_equal(r, [0.0, 0.0])
-    # with own_hit=False everyone is paid for neighbours' positive hits (2/N_d of its own
-    # target), except a stranded agent (assignment −1), which has no N_d
-    nb = jnp.array([[1], [0], [0]])
-    mask = jnp.array([[True], [True], [True]])
-    rh = jnp.array([1.0, 1.0, 0.0])
-    out = rw.coordinated_reward(jnp.array([HIT, MISS, MISS]), rh, jnp.array([0, -1, -1]),
-                                jnp.array([0, 1, -1]), jnp.array([4, 5]), nb, mask,
-                                own_hit=False)  # fmt: skip
-    np.testing.assert_allclose(out, [0.5, 0.4, 0.0])
-    own = rw.coordinated_reward(jnp.array([HIT, MISS, MISS]), rh, jnp.array([0, -1, -1]),
-                                jnp.array([0, 1, -1]), jnp.array([4, 5]), nb, mask)  # fmt: skip
-    np.testing.assert_allclose(own, [0.5, 0.0, 0.0])
-
-
-def test_hit_reward_scales_with_n_k_not_n_d_and_pays_unassigned_shooters():
-    # target 0 at (0, 0), N_d = 3, n_0 = 4 members at azimuths 0, π/2, π, 3π/2 (2 m out);
-    # target 1 at (10, 0), N_d = 5, n_1 = 2 members at azimuths 0, π/2; agent 6 (assigned to the
-    # far target 2) hits target 1 from azimuth π.
-    pos = jnp.array([[2.0, 0], [0, 2], [-2, 0], [0, -2], [12, 0], [10, 2], [8, 0]])
-    targets = jnp.array([[0.0, 0.0], [10.0, 0.0], [40.0, 40.0]])
-    assignment = jnp.array([0, 0, 0, 0, 1, 1, 2])
-    outcome = jnp.array([HIT, MISS, MISS, MISS, HIT, MISS, HIT])
-    hit_target = jnp.array([0, -1, -1, -1, 1, -1, 1])
-    r = jax.jit(rw.hit_reward)(outcome, hit_target, pos, targets, assignment, jnp.array([3, 5, 2]))
-    # agent 0: 2·[(1 − 0) + (1 + 1) + (1 − 0)]/(3 − 1) = 4 = 2·n_0/(N_d − 1), not ≈ 2
-    # agent 4: 2·(1 − cos π/2)/(5 − 1) = 0.5
-    # agent 6, not in T_1: 2·[(1 − cos π) + (1 − cos π/2)]/(5 − 1) = 1.5
-    np.testing.assert_allclose(r, [4.0, 0, 0, 0, 0.5, 0, 1.5], atol=1e-6)
 
 
 # OBSERVATION -------------------------------------------------------------------------------------

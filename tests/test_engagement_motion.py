@@ -1,5 +1,5 @@
 """Engagement motion (SPEC §5.2): target dynamics, the map border, the mission rally and the
-neighbour cap of graph C, on hand-built states (the shared helpers of test_engagement.py)."""
+neighbour cap of graph C, on hand-built states (the shared helpers: engagement_helpers.py)."""
 
 import math
 
@@ -8,15 +8,26 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-# pytest puts tests/ on sys.path and loads test_engagement once: its compiled STEP is reused here.
-from test_engagement import ENV, KEY, SMALL, STEP, TURN0, _kill_target_0, action, make_state
-
 import envs_jax
 from envs_jax import engagement_rewards as rw
 from envs_jax.engagement import EngagementConfig
 from envs_jax.engagement_dynamics import move_targets, spawn
 from envs_jax.engagement_obs import observe
 from envs_jax.fire import NO_FIRE
+
+try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
+    from tests.engagement_helpers import (
+        ENV,
+        KEY,
+        SMALL,
+        STEP,
+        TURN0,
+        action,
+        kill_target_0,
+        make_state,
+    )
+except ModuleNotFoundError:
+    from engagement_helpers import ENV, KEY, SMALL, STEP, TURN0, action, kill_target_0, make_state
 
 # One mission env for the rally tests (one compile); the centroid rally point is checked apart.
 MISSION = envs_jax.make("engagement", **SMALL, mission=True, rally_steps=3, rally_point="center")
@@ -93,7 +104,7 @@ def test_spawn_keeps_agents_inside_the_border():
 
 
 def test_mission_rally_ignores_actions_then_resumes():
-    s, fire = _kill_target_0(ENV)  # ENV's state: the same shapes, no second reset compile
+    s, fire = kill_target_0(ENV)  # ENV's state: the same shapes, no second reset compile
     _, s, _, _, info = MISSION_STEP(KEY, s, fire)
     assert bool(info["reallocated"]) and not bool(info["rally"]) and int(s.rally_left) == 3
     other = action([0] * 6, [20.0] * 6)
