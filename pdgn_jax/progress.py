@@ -31,8 +31,12 @@ class Eta:
         # a chunk that straddles the end of warm-up: its warm-up part at the warm-up rate
         per_warm = self.seconds["warm"] / self.count["warm"] if self.count["warm"] else 0.0
         learn_seconds = max(seconds - warm * per_warm, 0.0)
-        if compiled:
-            self.provisional = learn_seconds / learn
+        # No warm-up rate measured (all warm-up fell in the compile chunk): the warm-up part's
+        # time stays in, so like a compile chunk this is only an upper bound, used until a chunk
+        # of learning alone is timed.
+        if compiled or (warm and not self.count["warm"]):
+            per = learn_seconds / learn
+            self.provisional = per if self.provisional is None else min(self.provisional, per)
         else:
             self.seconds["learn"] += learn_seconds
             self.count["learn"] += learn

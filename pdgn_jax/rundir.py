@@ -18,6 +18,7 @@ from pdgn_jax.config import TrainConfig
 from pdgn_jax.errors import UserError
 
 LOCK_NAME = "pdgn.lock"
+TMP_MARK = ".tmp-"  # write_atomic's sibling of FILE: .FILE.tmp-<pid>
 
 
 def _write_all(fd: int, data: bytes) -> None:
@@ -26,11 +27,38 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view) :]
 
 
+def _temporary(path: Path, pid: int) -> Path:
+    return path.with_name(f".{path.name}{TMP_MARK}{pid}")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def _remove_stale_temporaries(directory: Path, log) -> None:
+    """The siblings write_atomic left when a kill -9 cut it short. Called under the lock, so no
+    other run writes here; only a dead process's are removed (a live one may be, e.g., a
+    report writing into this directory without the lock)."""
+    for tmp in sorted(directory.glob(f".*{TMP_MARK}*")):
+        pid = tmp.name.rpartition(TMP_MARK)[2]
+        if not pid.isdigit() or int(pid) == os.getpid() or _pid_alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+            log(f"pdgn: removed {tmp}, a write cut short by a kill")
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Replace `path` by `text` so that a reader (or a kill) sees the old file or the new one,
     never a truncated one: write a sibling, fsync it, rename it over, fsync the directory."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = _temporary(path, os.getpid())
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
@@ -124,7 +152,8 @@ _held: dict[Path, list] = {}
 def hold(run_dir: Path, log=print):
     """Hold `run_dir`'s lock (DIR/pdgn.lock, an flock the kernel releases when the owner dies,
     even by kill -9); a live owner -> UserError naming its pid."""
-    key = Path(run_dir).absolute()
+    # resolved: two spellings of one directory (a symlink, "..") are one lock
+    key = Path(run_dir).resolve()
     if key in _held:
         _held[key][1] += 1
         try:
@@ -156,6 +185,7 @@ def hold(run_dir: Path, log=print):
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
     _held[key] = [fd, 1]
+    _remove_stale_temporaries(key, log)
     try:
         yield
     finally:
@@ -171,9 +201,17 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def summarise(
-    run_dir: Path, config: TrainConfig, seeds, status: str, message: str = "", signal_name=None
+    run_dir: Path,
+    config: TrainConfig,
+    seeds,
+    status: str,
+    message: str = "",
+    signal_name=None,
+    reason: str | None = None,
 ) -> dict:
-    """summary.json (written atomically) from what metrics.jsonl holds."""
+    """summary.json (written atomically) from what metrics.jsonl holds. `reason` says why a
+    failed run failed: "non-finite" (deterministic: it would fail again) or "write-error"
+    (free space and resume)."""
     rows = read_rows(run_dir / "metrics.jsonl")
     done = 1 + max((r["episode"] for r in rows), default=-1)
     finals, final_episode = [], None
@@ -196,6 +234,8 @@ def summarise(
     }
     if message:
         summary["message"] = message
+    if reason:
+        summary["reason"] = reason
     if signal_name:
         summary["signal"] = signal_name
     write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -10,9 +10,11 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import jax
@@ -54,8 +56,8 @@ def applicable_losses(config: TrainConfig) -> tuple[str, ...]:
 
 class _Signals:
     """SIGINT (Ctrl-C) and SIGTERM (a scheduler's notice) set a flag checked between chunks; a
-    second one aborts at once (Aborted), and any after that are ignored while the run writes
-    its summary."""
+    second one aborts at once (Aborted). Any after that, or any once the chunks are done, are
+    ignored while the run closes its files and writes its summary."""
 
     NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 
@@ -66,6 +68,10 @@ class _Signals:
     @property
     def requested(self) -> bool:
         return self.received is not None
+
+    def ignore(self) -> None:
+        """From now on a signal changes nothing: what is left is writing the summary."""
+        self.aborting = True
 
     def __enter__(self):
         self.previous = {s: signal.signal(s, self._handle) for s in self.NAMES}
@@ -78,16 +84,43 @@ class _Signals:
             self.aborting = True
             raise Aborted(128 + signum)
         self.received = self.NAMES[signum]
-        print(
+        # os.write, not print: a signal that lands inside a print would make print reenter
+        # sys.stdout's BufferedWriter, which raises RuntimeError
+        os.write(
+            2,
             f"\npdgn: {self.received}: finishing the current chunk, then saving a checkpoint "
-            "(send it again to abort without saving)",
-            flush=True,
+            "(send it again to abort without saving)\n".encode(),
         )
 
     def __exit__(self, *exc):
         for s, handler in self.previous.items():
             signal.signal(s, handler)
         return False
+
+
+@dataclass
+class _Run:
+    """What the chunk loop of one run works with (named, not a long positional list)."""
+
+    trainer: Trainer
+    config: TrainConfig
+    seeds: list[int]
+    run_dir: Path
+    signals: _Signals
+    max_chunks: int | None
+    checkpoints: Checkpoints | None = None
+    metrics_log: AppendLog | None = None
+    timing_log: AppendLog | None = None
+    bar: object = None
+
+    def last_checkpoint(self) -> int | None:
+        return None if self.checkpoints is None else self.checkpoints.latest()
+
+    def kept(self) -> str:
+        if self.checkpoints is None:  # the failure came before they were opened
+            return "(untouched)"
+        last = self.checkpoints.latest()
+        return f"(episode {last})" if last is not None else "(none was saved yet)"
 
 
 def _rows(
@@ -160,75 +193,41 @@ def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals) -> 
         f"pdgn: {config.env}/{config.algo} ({config.preset}), seeds {seeds}, "
         f"{config.episodes} episodes; replay {mib:.0f} MiB per seed -> {run_dir}"
     )
-    state = trainer.init(seeds)
-    checkpoints = Checkpoints(run_dir, config.ckpt_keep, log=log)
-    metrics_path, timing_path = run_dir / "metrics.jsonl", run_dir / "timing.jsonl"
-    rows, torn = read_jsonl(metrics_path)
-    if resume and checkpoints.latest() is None:
-        restart_without_checkpoint(run_dir, config, rows, log)
-    elif resume:
-        state = checkpoints.restore(state)
-        log(f"pdgn: resumed from the checkpoint at episode {int(state.episode)}")
-    start = int(state.episode)
-    if torn:
-        log(f"pdgn: dropped the torn last line of {metrics_path} (a write cut short by a kill)")
-    # Rows past the checkpoint are recomputed identically; drop them so none is duplicated.
-    # timing rows name a chunk's last episode: a chunk that ended before `start` is kept.
-    timing = [r for r in read_jsonl(timing_path)[0] if r["episode"] < start]
-    try:
-        write_atomic(
-            metrics_path, "".join(json.dumps(r) + "\n" for r in rows if r["episode"] < start)
-        )
-        write_atomic(timing_path, "".join(json.dumps(r) + "\n" for r in timing))
-    except OSError as e:
-        checkpoints.close()
-        raise disk_error(e, "nothing was changed; free space and resume") from None
-
-    episode = start
-    metrics_log, timing_log = AppendLog(metrics_path), AppendLog(timing_path)
-    bar = progress_bar(config.episodes, start, f"{config.env}/{config.algo}", progress)
-    try:
-        status, message, episode = _loop(
-            trainer,
-            config,
-            seeds,
-            run_dir,
-            state,
-            start,
-            checkpoints,
-            metrics_log,
-            timing_log,
-            bar,
-            signals,
-            max_chunks,
-        )
-    except Aborted:
-        last = checkpoints.latest()
-        message = (
-            f"aborted by a second {signals.received}; resume with --resume {run_dir} from its "
-            + (f"checkpoint at episode {last}" if last is not None else "start (no checkpoint)")
-        )
-        with contextlib.suppress(OSError, UserError):
-            summarise(run_dir, config, seeds, "aborted", message, signals.received)
-        raise
-    except OSError as e:
-        last = checkpoints.latest()
-        message = disk_error(
-            e,
-            "the run stopped and keeps its last good checkpoint "
-            + (f"(episode {last})" if last is not None else "(none was saved yet)")
-            + f"; free space and resume with --resume {run_dir}",
-        )
-        with contextlib.suppress(OSError, UserError):
-            summarise(run_dir, config, seeds, "failed", str(message))
-        raise message from None
-    finally:
-        bar.close()
-        metrics_log.close()
-        timing_log.close()
-        with contextlib.suppress(Exception):
-            checkpoints.close()
-    summary = summarise(run_dir, config, seeds, status, message, signals.received)
+    run = _Run(trainer, config, seeds, run_dir, signals, max_chunks)
+    # Every way out ends in a summary.json or a one-line error: the files close after the
+    # handlers below have written the summary, and a late signal cannot cut either short.
+    with contextlib.ExitStack() as files:
+        try:
+            status, message, reason = _open_and_train(run, resume, progress, log, files)
+            signals.ignore()  # the chunks are done: a late signal must not lose the summary
+            summary = summarise(
+                run_dir,
+                config,
+                seeds,
+                status,
+                message,
+                signals.received if status == "interrupted" else None,
+                reason,
+            )
+        except Aborted:
+            last = run.last_checkpoint()
+            message = (
+                f"aborted by a second {signals.received}; resume with --resume {run_dir} from its "
+                + (f"checkpoint at episode {last}" if last is not None else "start (no checkpoint)")
+            )
+            with contextlib.suppress(OSError, UserError):
+                summarise(run_dir, config, seeds, "aborted", message, signals.received)
+            raise
+        except OSError as e:
+            signals.ignore()
+            message = disk_error(
+                e,
+                f"the run stopped and keeps its last good checkpoint {run.kept()}; "
+                f"free space and resume with --resume {run_dir}",
+            )
+            with contextlib.suppress(OSError, UserError):
+                summarise(run_dir, config, seeds, "failed", str(message), reason="write-error")
+            raise message from None
     if status == "failed":
         raise TrainingFailed(message)
     if status == "interrupted":
@@ -236,45 +235,74 @@ def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals) -> 
     return summary
 
 
-def _loop(
-    trainer,
-    config,
-    seeds,
-    run_dir,
-    state,
-    start,
-    checkpoints,
-    metrics_log,
-    timing_log,
-    bar,
-    signals,
-    max_chunks,
-):
-    """The chunks from `start` on -> (status, message, episode reached)."""
+def _closing(files: contextlib.ExitStack, close) -> None:
+    """Close at the end whatever happened; a close that fails loses nothing already written
+    (rows are written when appended, fsynced before each checkpoint) and must not hide why the
+    run stopped."""
+
+    def quietly():
+        with contextlib.suppress(Exception):
+            close()
+
+    files.callback(quietly)
+
+
+def _open_and_train(run: _Run, resume, progress, log, files) -> tuple[str, str, str | None]:
+    """Restore (on resume), drop the rows past the checkpoint, train -> (status, message,
+    reason). Raises OSError on a failed write, Aborted on a second signal."""
+    config, run_dir = run.config, run.run_dir
+    state = run.trainer.init(run.seeds)
+    run.checkpoints = Checkpoints(run_dir, config.ckpt_keep, log=log)
+    _closing(files, run.checkpoints.close)
+    metrics_path, timing_path = run_dir / "metrics.jsonl", run_dir / "timing.jsonl"
+    rows, torn = read_jsonl(metrics_path)
+    if resume and run.checkpoints.latest() is None:
+        restart_without_checkpoint(run_dir, config, rows, log)
+    elif resume:
+        state = run.checkpoints.restore(state)
+        log(f"pdgn: resumed from the checkpoint at episode {int(state.episode)}")
+    start = int(state.episode)
+    if torn:
+        log(f"pdgn: dropped the torn last line of {metrics_path} (a write cut short by a kill)")
+    # Rows past the checkpoint are recomputed identically; drop them so none is duplicated.
+    # timing rows name a chunk's last episode: a chunk that ended before `start` is kept.
+    timing = [r for r in read_jsonl(timing_path)[0] if r["episode"] < start]
+    write_atomic(metrics_path, "".join(json.dumps(r) + "\n" for r in rows if r["episode"] < start))
+    write_atomic(timing_path, "".join(json.dumps(r) + "\n" for r in timing))
+    run.metrics_log = AppendLog(metrics_path)
+    _closing(files, run.metrics_log.close)
+    run.timing_log = AppendLog(timing_path)
+    _closing(files, run.timing_log.close)
+    run.bar = progress_bar(config.episodes, start, f"{config.env}/{config.algo}", progress)
+    _closing(files, run.bar.close)
+    return _loop(run, state, start)
+
+
+def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
+    """The chunks from `start` on -> (status, message, reason: why it failed, else None)."""
+    config, seeds, signals, checkpoints = run.config, run.seeds, run.signals, run.checkpoints
     losses = applicable_losses(config)
     eta = Eta(config.episodes, config.warmup_episodes)
     episode, first_chunk, chunks, stop = start, True, 0, False
     while episode < config.episodes and not signals.requested:
         n = min(config.chunk_episodes, config.episodes - episode)
         tic = time.perf_counter()
-        state, metrics = trainer.train_chunk(state, n)
+        state, metrics = run.trainer.train_chunk(state, n)
         metrics = jax.device_get(metrics)
         seconds = time.perf_counter() - tic
         failure = _first_failure(metrics, episode, seeds, losses, config)
         rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
         if failure:
             bad_episode, bad_seed, key = failure
-            metrics_log.append([r for r in rows if r["episode"] < bad_episode])
-            last = checkpoints.latest()
+            run.metrics_log.append([r for r in rows if r["episode"] < bad_episode])
             return (
                 "failed",
                 f"non-finite {key} at episode {bad_episode} (seed {bad_seed}); the run stopped"
-                " and keeps its last good checkpoint "
-                + (f"(episode {last})" if last is not None else "(none was saved yet)"),
-                episode,
+                f" and keeps its last good checkpoint {run.kept()}",
+                "non-finite",
             )
-        metrics_log.append(rows)
-        timing_log.append(
+        run.metrics_log.append(rows)
+        run.timing_log.append(
             [
                 {
                     "episode": episode + n - 1,
@@ -288,26 +316,27 @@ def _loop(
         first_chunk = False
         previous, episode = episode, episode + n
         chunks += 1
-        stop = max_chunks is not None and chunks >= max_chunks and episode < config.episodes
-        bar.update(n)
-        bar.set_postfix_str(
+        stop = run.max_chunks is not None and chunks >= run.max_chunks
+        run.bar.update(n)
+        run.bar.set_postfix_str(
             f"{format_eta(eta.remaining(episode))}, {_postfix(metrics, n / seconds)}",
             refresh=False,
         )
         crossed = episode // config.ckpt_every > previous // config.ckpt_every
         if crossed or episode >= config.episodes or signals.requested or stop:
             # the rows a checkpoint covers reach the disk before it does
-            metrics_log.sync()
+            run.metrics_log.sync()
             checkpoints.save(episode, state)
         if stop:
             break
-    if signals.requested or stop:
+    # a signal (or the chunk budget) during the last chunk stops nothing: the run is finished
+    if episode < config.episodes:
         return (
             "interrupted",
-            f"interrupted at episode {episode}; resume with --resume {run_dir}",
-            episode,
+            f"interrupted at episode {episode}; resume with --resume {run.run_dir}",
+            None,
         )
-    return "finished", "", episode
+    return "finished", "", None
 
 
 def _postfix(metrics: dict, episodes_per_s: float) -> str:

@@ -10,6 +10,8 @@ import json
 import os
 import shutil
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -17,11 +19,13 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
+from pdgn_jax import rundir, runner
+from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
 from pdgn_jax.config import resolve
 from pdgn_jax.progress import Eta, format_eta
-from pdgn_jax.rundir import LOCK_NAME, AppendLog, read_jsonl, write_atomic
-from pdgn_jax.runner import _first_failure, prepare_run_dir, run_training
+from pdgn_jax.rundir import LOCK_NAME, AppendLog, hold, read_jsonl, write_atomic
+from pdgn_jax.runner import _first_failure, _Signals, prepare_run_dir, run_training
 from pdgn_jax.trainer import Trainer
 
 try:
@@ -77,6 +81,54 @@ def test_second_signal_aborts_and_leaves_a_valid_summary(
     assert resume(out) == 0  # and the run goes on from what it had
 
 
+def test_signals_after_the_last_chunk_started_leave_a_finished_run(capsys, monkeypatch, tmp_path):
+    """A signal during the last chunk stops nothing (every episode gets done): the run is
+    finished, exit 0. Two more while the run closes its checkpoints cannot abort what is left
+    (before, the first made it "interrupted", exit 130, and the second escaped with no summary)."""
+    real_chunk, real_close = Trainer.train_chunk, Checkpoints.close
+    calls = []
+
+    def signal_in_the_last_chunk(self, state, n):
+        calls.append(n)
+        if len(calls) == 2:  # smoke: 6 episodes in chunks of 3
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+        return real_chunk(self, state, n)
+
+    def two_signals_then_close(self):
+        for _ in range(2):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+        real_close(self)
+
+    monkeypatch.setattr(Trainer, "train_chunk", signal_in_the_last_chunk)
+    monkeypatch.setattr(Checkpoints, "close", two_signals_then_close)
+    out = tmp_path / "run"
+    assert main([*SMOKE, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "finished" and summary["complete"], summary
+    assert "signal" not in summary and "aborted" not in capsys.readouterr().err
+
+
+def test_the_signal_notice_does_not_reenter_stdout(capfd, monkeypatch):
+    """The handler may land inside a print; printing again there raises RuntimeError
+    ("reentrant call") from the BufferedWriter. It writes to fd 2 directly instead."""
+
+    class Busy:
+        def write(self, text):
+            raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stdout>'>")
+
+        flush = write
+
+    with _Signals() as signals:
+        monkeypatch.setattr(sys, "stdout", Busy())
+        monkeypatch.setattr(sys, "stderr", Busy())
+        signals._handle(signal.SIGINT, None)
+        monkeypatch.undo()
+    assert signals.received == "SIGINT"
+    assert "pdgn: SIGINT: finishing the current chunk" in capfd.readouterr().err
+
+
 # ONE PROCESS PER RUN DIRECTORY
 
 
@@ -101,6 +153,37 @@ def test_a_live_run_directory_is_refused_and_a_dead_owners_lock_taken_over(capsy
     assert resume(out) == 0
     assert "took over the lock" in capsys.readouterr().out
     assert (out / LOCK_NAME).read_text() == ""  # a clean exit leaves no pid behind
+
+
+def test_two_spellings_of_one_directory_are_one_lock(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (tmp_path / "link").symlink_to(run, target_is_directory=True)
+    with hold(run, log=lambda *_: None):
+        for other in (tmp_path / "link", tmp_path / "run" / ".." / "run"):
+            with hold(other, log=lambda *_: None):  # the process's own lock, not another's
+                pass
+
+
+def test_stale_temporaries_of_dead_writers_go_when_the_lock_is_taken(tmp_path):
+    """A kill -9 inside write_atomic leaves .FILE.tmp-<pid>; the next owner of the lock removes
+    those of dead processes and keeps a live one's (a report may be writing)."""
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        text=True,
+        capture_output=True,
+        check=True,
+    ).stdout.strip()
+    run = tmp_path / "run"
+    run.mkdir()
+    stale = run / f".summary.json.tmp-{dead}"
+    live = run / f".report.md.tmp-{os.getppid()}"
+    for p in (stale, live):
+        p.write_text('{"status": "fini')
+    said = []
+    with hold(run, log=said.append):
+        assert not stale.exists() and live.exists()
+    assert len(said) == 1 and str(stale) in said[0]
 
 
 # TORN AND CORRUPT FILES
@@ -195,6 +278,31 @@ def test_disk_full_during_a_checkpoint_keeps_the_last_good_one(
     assert (out / "metrics.jsonl").read_text() == reference
 
 
+def test_a_full_disk_at_the_summary_or_at_open_is_one_line(capsys, monkeypatch, tmp_path):
+    real = rundir.write_atomic
+
+    def summary_full(path, text):
+        if Path(path).name == "summary.json":
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, text)
+
+    monkeypatch.setattr(rundir, "write_atomic", summary_full)
+    out = tmp_path / "run"
+    line = one_line_error(capsys, [*SMOKE, "--out", str(out)], "the disk is full")
+    assert "keeps its last good checkpoint (episode 6)" in line
+    assert not (out / "summary.json").exists() and not leftovers(out)
+    monkeypatch.undo()
+    assert resume(out) == 0  # all trained already: the resume only writes the summary
+    assert json.loads((out / "summary.json").read_text())["status"] == "finished"
+
+    def no_inode(path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(runner, "AppendLog", no_inode)
+    line = one_line_error(capsys, ["train", "--resume", str(out)], "the disk is full")
+    assert "metrics.jsonl" in line
+
+
 def test_a_failed_append_leaves_whole_rows_only(monkeypatch, tmp_path):
     log = AppendLog(tmp_path / "metrics.jsonl")
     log.append([{"episode": 0}])
@@ -262,10 +370,35 @@ def test_a_failed_run_does_not_block_the_experiment(capsys, tmp_path):
         a: json.loads((out / a / "summary.json").read_text())["status"] for a in ("pdgn", "random")
     }
     assert status == {"pdgn": "failed", "random": "finished"}
+    assert json.loads((out / "pdgn" / "summary.json").read_text())["reason"] == "non-finite"
     # rerunning skips it (it would fail again the same way) instead of looping on it
     assert main(argv) == 1
     captured = capsys.readouterr().out
     assert "pdgn: failed earlier" in captured and "random: already finished" in captured
+
+
+def test_a_write_error_inside_an_experiment_is_resumed_by_the_rerun(capsys, monkeypatch, tmp_path):
+    """Unlike a divergence, a full disk is not deterministic: free space, rerun, it resumes."""
+    real = ocp.CheckpointManager.save
+
+    def full_at_episode_6(self, step, *args, **kwargs):
+        if step == 6:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.directory))
+        return real(self, step, *args, **kwargs)
+
+    monkeypatch.setattr(ocp.CheckpointManager, "save", full_at_episode_6)
+    out = tmp_path / "exp"
+    argv = [
+        *("experiment", "--preset", "smoke", "--seeds", "2", "--no-progress", "--no-report"),
+        *("--out", str(out), "--algos", "pdgn"),
+    ]
+    one_line_error(capsys, argv, "the disk is full")
+    summary = json.loads((out / "pdgn" / "summary.json").read_text())
+    assert (summary["status"], summary["reason"]) == ("failed", "write-error")
+    monkeypatch.undo()  # space freed
+    assert main(argv) == 0
+    assert "failed earlier" not in capsys.readouterr().out
+    assert json.loads((out / "pdgn" / "summary.json").read_text())["status"] == "finished"
 
 
 # THE ETA
@@ -286,3 +419,11 @@ def test_eta_waits_for_a_learning_chunk_then_prices_each_kind():
     assert resumed.remaining(520) == pytest.approx(480 * 10.0)
     resumed.add(520, 20, 160.0, compiled=False)
     assert resumed.remaining(540) == pytest.approx(460 * 8.0)
+    # all of warm-up in the compile chunk: the next chunk's 10 warm-up episodes (1 s each) have
+    # no measured rate, so it only bounds the learning cost until a learning-only chunk is timed
+    early = Eta(total=100, warmup=30)
+    early.add(0, 20, 30.0, compiled=True)
+    early.add(20, 20, 10 * 1.0 + 10 * 8.0, compiled=False)
+    assert early.remaining(40) == pytest.approx(60 * 9.0)
+    early.add(40, 20, 20 * 8.0, compiled=False)
+    assert early.remaining(60) == pytest.approx(40 * 8.0)

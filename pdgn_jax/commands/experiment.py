@@ -2,8 +2,9 @@
 
 Each algorithm trains (seeds vmapped) into DIR/<algo>/; rerunning the same command skips the
 finished runs and resumes the unfinished ones, so an experiment survives interruptions. A run
-that fails (NaN) does not stop the others: it is reported, skipped on reruns (it would fail the
-same way: training is deterministic), and the experiment exits 1 after the report.
+that fails on non-finite values does not stop the others: it is reported, skipped on reruns (it
+would fail the same way: training is deterministic), and the experiment exits 1 after the report.
+A run that stopped on a failed write (a full disk) is resumed on the rerun, once space is freed.
 """
 
 from __future__ import annotations
@@ -65,7 +66,8 @@ def run(args) -> int:
                 if summary.get("complete"):
                     print(f"pdgn: {algo}: already finished in {run_dir}, skipped")
                     continue
-                if summary.get("status") == "failed":
+                # only a divergence is final; a failed write (reason "write-error") resumes
+                if summary.get("status") == "failed" and summary.get("reason") == "non-finite":
                     print(
                         f"pdgn: {algo}: failed earlier ({summary.get('message', 'no message')}),"
                         f" skipped; delete {run_dir} to train it again"
