@@ -22,6 +22,7 @@ def fake_python(path: Path, version: str) -> Path:
 
 def make_install(venv: Path, *args: str, dry: bool = True) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHON", "MAKEFLAGS", "MAKELEVEL")}
+    env.update(LC_ALL="C", LANG="C")  # make's messages in English, whatever the user's locale
     argv = ["make", *(["-n"] if dry else []), "install", f"VENV={venv}", *args]
     return subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True)
 
