@@ -114,7 +114,7 @@ def authorised(agent_type, m):
 
 def check_engagement_state(env, s, where, fresh=False):
     c = env.config
-    lo = 0.0 if fresh else c.agent_radius  # spawn is in [0, L]² (issue 12: inside [r, L − r])
+    lo = c.agent_radius  # spawn and every step keep agents inside [r, L − r]²
     assert ((s.agent_pos >= lo) & (s.agent_pos <= c.map_size - lo)).all(), f"{where}: agent out"
     edge = c.target_radius - 1e-5
     assert ((s.target_pos >= edge) & (s.target_pos <= c.map_size - edge)).all(), f"{where}: target"
