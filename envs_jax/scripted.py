@@ -24,7 +24,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from envs_jax.core import HybridAction, float_dtype
+from envs_jax.core import ConfigError, HybridAction, float_dtype
 from envs_jax.engagement import ACCELERATE, FIRE, TURN, Engagement
 from envs_jax.engagement_dynamics import authorization, wrap_angle
 from envs_jax.engagement_obs import assigned_target
@@ -138,6 +138,22 @@ def evaluate(env: Engagement, key: jax.Array, episodes: int, policy=os_scripted_
     }
 
 
+def parse_sets(items: list[str]) -> dict:
+    """`key=value` strings -> overrides; a value is JSON (numbers, true, [lists]) or else a
+    bare string (`clearance_reading=literal`)."""
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"malformed --set {item!r}; expected key=value")
+        try:
+            overrides[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:  # nan/inf are numbers (refused by validation), else a string
+            special = value.strip().lower().lstrip("+-") in ("nan", "inf", "infinity")
+            overrides[key.strip()] = float(value) if special else value
+    return overrides
+
+
 def main(argv=None) -> None:
     import envs_jax
 
@@ -147,8 +163,10 @@ def main(argv=None) -> None:
     p.add_argument("--random", action="store_true", help="uniform random actions instead")
     p.add_argument("--set", nargs="*", default=[], help="engagement overrides key=value")
     args = p.parse_args(argv)
-    overrides = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
-    env = envs_jax.make("engagement", **overrides)
+    try:
+        env = envs_jax.make("engagement", **parse_sets(args.set))
+    except ConfigError as e:  # bad input: one line, no traceback
+        p.error(str(e))
     policy = (lambda e, s, k: e.sample_action(k)) if args.random else os_scripted_action
     t0 = time.perf_counter()
     out = evaluate(env, jax.random.PRNGKey(args.seed), args.episodes, policy)

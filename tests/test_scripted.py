@@ -102,3 +102,18 @@ def test_scripted_beats_random():
     random = evaluate(env, KEY, 4, lambda e, s, k: e.sample_action(k))
     assert random["targets_destroyed"] < scripted["targets_destroyed"]
     assert scripted["episode_reward"] > random["episode_reward"] + 100
+
+
+def test_command_line_sets_parse_bare_strings_and_refuse_bad_input_in_one_line(capsys):
+    from envs_jax.scripted import main, parse_sets
+
+    assert parse_sets(["clearance_reading=literal", "num_agents=6", "a_max=2.5"]) == {
+        "clearance_reading": "literal",
+        "num_agents": 6,
+        "a_max": 2.5,
+    }
+    for bad, needle in [("num_agents", "malformed --set"), ("a_max=nan", "must be a finite")]:
+        with pytest.raises(SystemExit) as exc:
+            main(["--set", bad])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2 and needle in err[-1] and "Traceback" not in "".join(err)
