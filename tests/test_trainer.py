@@ -105,7 +105,12 @@ def greedy_actions(trainer, state, seeds, draws=5):
 
 @pytest.mark.parametrize(
     "algo, multipass, min_reward, max_mean_error",
-    [("pdgn", False, 0.9, 0.3), ("pdqn", False, 0.9, 0.3), ("pdgn", True, 0.98, 0.1)],
+    [
+        ("pdgn", False, 0.9, 0.3),
+        # the same check for P-DQN and the MP-DQN critic: slow suite (default suite time)
+        pytest.param("pdqn", False, 0.9, 0.3, marks=pytest.mark.slow),
+        pytest.param("pdgn", True, 0.98, 0.1, marks=pytest.mark.slow),
+    ],
 )
 def test_learns_the_probe_optimum(algo, multipass, min_reward, max_mean_error):
     """The probe's best action is kind 1 with parameter 0.5 (reward 1.0; the next best kind
