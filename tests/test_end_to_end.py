@@ -13,7 +13,7 @@ def rows(run_dir):
     return [json.loads(r) for r in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
 
-@pytest.mark.slow  # ~30 s; the trainer is smoke-tested on spread and probe, the env in its own tests
+@pytest.mark.slow  # ~30 s; the trainer is smoke-tested on spread and probe by default
 def test_pdgn_trains_on_engagement_smoke(tmp_path):
     out = tmp_path / "engagement"
     code = main(
