@@ -3,12 +3,9 @@ directory built from them (tests/fixtures_runs.py writes each run)."""
 
 from pathlib import Path
 
-from pdgn_jax import report
+from fixtures_runs import write_run  # pytest puts tests/ on sys.path (no __init__.py there)
 
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.fixtures_runs import write_run
-except ModuleNotFoundError:
-    from fixtures_runs import write_run
+from pdgn_jax import report
 
 PDGN = [-1.0, -2.0, -3.0, -4.0, -5.0]
 PDQN = [-4.0, -5.5, -6.0, -7.0, -6.5]

@@ -8,6 +8,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from engagement_helpers import (
+    ENV,
+    KEY,
+    RESET,
+    SMALL,
+    STEP,
+    STEP_TRACES,
+    TURN0,
+    kill_target_0,
+    make_state,
+)
 
 import envs_jax
 from envs_jax import AutoReset, ConfigError, HybridAction
@@ -15,31 +26,6 @@ from envs_jax.engagement import REWARD_TERMS
 from envs_jax.engagement_dynamics import authorization, unicycle_step
 from envs_jax.engagement_obs import observe
 from envs_jax.fire import HIT, MISS
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.engagement_helpers import (
-        ENV,
-        KEY,
-        RESET,
-        SMALL,
-        STEP,
-        STEP_TRACES,
-        TURN0,
-        kill_target_0,
-        make_state,
-    )
-except ModuleNotFoundError:
-    from engagement_helpers import (
-        ENV,
-        KEY,
-        RESET,
-        SMALL,
-        STEP,
-        STEP_TRACES,
-        TURN0,
-        kill_target_0,
-        make_state,
-    )
 
 
 def test_default_attributes_match_the_paper():

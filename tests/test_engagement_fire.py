@@ -7,13 +7,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from engagement_helpers import ENV, KEY, STEP, action, fire_only, make_state
 
 from envs_jax.fire import FRATRICIDE, HIT, MISS, NO_FIRE, ray_circle_entry
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.engagement_helpers import ENV, KEY, STEP, action, fire_only, make_state
-except ModuleNotFoundError:
-    from engagement_helpers import ENV, KEY, STEP, action, fire_only, make_state
 
 
 def test_ray_circle_entry_matches_dense_sampling():

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from engagement_helpers import ENV, KEY, SMALL, STEP, TURN0, action, kill_target_0, make_state
 
 import envs_jax
 from envs_jax import engagement_rewards as rw
@@ -14,20 +15,6 @@ from envs_jax.engagement import EngagementConfig
 from envs_jax.engagement_dynamics import move_targets, spawn
 from envs_jax.engagement_obs import observe
 from envs_jax.fire import NO_FIRE
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.engagement_helpers import (
-        ENV,
-        KEY,
-        SMALL,
-        STEP,
-        TURN0,
-        action,
-        kill_target_0,
-        make_state,
-    )
-except ModuleNotFoundError:
-    from engagement_helpers import ENV, KEY, SMALL, STEP, TURN0, action, kill_target_0, make_state
 
 # One mission env for the rally tests (one compile); the centroid rally point is checked apart.
 MISSION = envs_jax.make("engagement", **SMALL, mission=True, rally_steps=3, rally_point="center")

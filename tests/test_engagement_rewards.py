@@ -7,16 +7,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from engagement_helpers import KEY, SMALL, STEP, TURN0, action, make_state
 
 import envs_jax
 from envs_jax import engagement_rewards as rw
 from envs_jax.engagement import REWARD_TERMS
 from envs_jax.fire import HIT, MISS, NO_FIRE
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.engagement_helpers import KEY, SMALL, STEP, TURN0, action, make_state
-except ModuleNotFoundError:
-    from engagement_helpers import KEY, SMALL, STEP, TURN0, action, make_state
 
 
 def test_reward_terms_and_total_by_hand():

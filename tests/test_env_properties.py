@@ -20,6 +20,13 @@ import typing
 import jax
 import numpy as np
 import pytest
+from env_invariants import (
+    CHECKS,
+    check_autoreset,
+    check_contract,
+    check_engagement_state,
+    check_graph,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -28,23 +35,6 @@ import envs_jax
 from envs_jax import AutoReset, ConfigError, HybridAction
 from envs_jax.engagement_obs import observe
 from envs_jax.fire import HIT
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.env_invariants import (
-        CHECKS,
-        check_autoreset,
-        check_contract,
-        check_engagement_state,
-        check_graph,
-    )
-except ModuleNotFoundError:
-    from env_invariants import (
-        CHECKS,
-        check_autoreset,
-        check_contract,
-        check_engagement_state,
-        check_graph,
-    )
 
 SCALE = float(os.environ.get("PDGN_PROPS_SCALE", "1"))
 

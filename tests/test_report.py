@@ -10,17 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures_runs import write_run
+from report_helpers import DQN, PDGN, PDQN, experiment
 from scipy import stats as sps
 
 from pdgn_jax import plots, report, stats
 from pdgn_jax.cli import main
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.fixtures_runs import write_run
-    from tests.report_helpers import DQN, PDGN, PDQN, experiment
-except ModuleNotFoundError:
-    from fixtures_runs import write_run
-    from report_helpers import DQN, PDGN, PDQN, experiment
 
 
 def test_table_by_hand(tmp_path):

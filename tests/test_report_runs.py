@@ -6,17 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from fixtures_runs import write_run
+from report_helpers import DQN, PDGN, PDQN, experiment, warnings_of
 from scipy import stats as sps
 
 from pdgn_jax import report
 from pdgn_jax.cli import main
-
-try:  # `python -m pytest` (make test) puts the repo root on sys.path, bare `pytest` tests/
-    from tests.fixtures_runs import write_run
-    from tests.report_helpers import DQN, PDGN, PDQN, experiment, warnings_of
-except ModuleNotFoundError:
-    from fixtures_runs import write_run
-    from report_helpers import DQN, PDGN, PDQN, experiment, warnings_of
 
 
 def test_final_window_averages_last_k(tmp_path):

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import orbax.checkpoint as ocp
 import pytest
+from test_cli import SMOKE, corrupt, one_line_error
 
 from pdgn_jax import rundir, runner
 from pdgn_jax.checkpoint import Checkpoints
@@ -27,11 +28,6 @@ from pdgn_jax.progress import Eta, format_eta
 from pdgn_jax.rundir import LOCK_NAME, AppendLog, hold, read_jsonl, write_atomic
 from pdgn_jax.runner import _first_failure, _Signals, prepare_run_dir, run_training
 from pdgn_jax.trainer import Trainer
-
-try:
-    from tests.test_cli import SMOKE, corrupt, one_line_error
-except ImportError:  # pytest run from inside tests/
-    from test_cli import SMOKE, corrupt, one_line_error
 
 
 @pytest.fixture(scope="module")
