@@ -9,7 +9,6 @@ A run that stopped on a failed write (a full disk) is resumed on the rerun, once
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -99,7 +98,10 @@ def run(args) -> int:
 
 
 def _summary(run_dir: Path) -> dict:
+    """The run's summary; a missing or torn one ({}) means "not finished": resume it."""
+    from pdgn_jax.report_runs import UnreadableSummary, read_summary
+
     try:
-        return json.loads((run_dir / "summary.json").read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        return read_summary(run_dir)
+    except UnreadableSummary:
         return {}
