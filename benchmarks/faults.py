@@ -77,24 +77,22 @@ def child(phase: str, nth: int, fraction: float, argv: list[str]) -> int:
         calls["n"] += 1
         return calls["n"] == nth
 
+    def kill_partway(cls, name: str, seconds_var: str):
+        """Wrap cls.name: its nth call starts a timer that kills the process partway through
+        it (`fraction` of the call's typical duration, measured by the parent)."""
+        original = getattr(cls, name)
+
+        def wrapped(self, *args):
+            if armed():
+                kill_after(fraction * float(os.environ[seconds_var]))
+            return original(self, *args)
+
+        setattr(cls, name, wrapped)
+
     if phase == "chunk":
-        original = trainer.Trainer.train_chunk
-
-        def train_chunk(self, state, n):
-            if armed():
-                kill_after(fraction * float(os.environ.get("FAULTS_CHUNK_S", "0.5")))
-            return original(self, state, n)
-
-        trainer.Trainer.train_chunk = train_chunk
+        kill_partway(trainer.Trainer, "train_chunk", "FAULTS_CHUNK_S")
     elif phase == "checkpoint":
-        original = checkpoint.Checkpoints.save
-
-        def save(self, episode, state):
-            if armed():
-                kill_after(fraction * float(os.environ.get("FAULTS_SAVE_S", "0.2")))
-            return original(self, episode, state)
-
-        checkpoint.Checkpoints.save = save
+        kill_partway(checkpoint.Checkpoints, "save", "FAULTS_SAVE_S")
     elif phase == "metrics":
         original = rundir.AppendLog.append
 
