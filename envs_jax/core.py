@@ -21,8 +21,11 @@ from flax import struct
 class HybridAction:
     """A parametrized action per agent.
 
-    kind:  i32[N]             the discrete kind of each agent
-    param: f32[N, num_kinds]  one continuous parameter per kind; the env uses param[i, kind[i]]
+    kind:  i32[N]        the discrete kind of each agent
+    param: f32[N, P]      every kind's parameters side by side, P = env.param_dim =
+                          sum(env.param_sizes); kind k's are param[i, env.param_slice(k)].
+                          Where every kind has one number (spread, engagement, probe) P = K and
+                          the env uses param[i, kind[i]].
     """
 
     kind: jax.Array
@@ -87,10 +90,12 @@ def apply_overrides(config, overrides: dict[str, Any], what: str):
 class Environment:
     """Base class: subclasses set `config` and implement `reset`, `step` and `graph`.
 
-    Attributes every env exposes (SPEC §3): num_agents, obs_dim, num_kinds, param_low, param_high,
-    max_steps, num_neighbors, kind_names, and kind_has_param (bool[num_kinds]: False for kinds
-    that ignore their parameter, e.g. spread's no_action; DQN discretises only the others) and
-    noop_param (f[num_kinds]: the parameter at which kind k does nothing, NaN where it always acts).
+    Attributes every env exposes (SPEC §3): num_agents, obs_dim, num_kinds, param_low, param_high
+    (f[P]), param_sizes (parameters per kind; one each unless the env says otherwise), max_steps,
+    num_neighbors, kind_names, and kind_has_param (bool[num_kinds]: False for kinds that ignore
+    their parameter, e.g. spread's no_action; DQN discretises only the others) and noop_param
+    (f[num_kinds]: the parameter at which kind k does nothing, NaN where it always acts; only
+    meaningful for kinds with one parameter).
     """
 
     name: str
@@ -110,6 +115,26 @@ class Environment:
         return self.config.max_steps
 
     @property
+    def param_sizes(self) -> tuple[int, ...]:
+        """How many numbers each kind takes (Goal's kick-to: 2); P = their sum."""
+        return (1,) * self.num_kinds
+
+    @property
+    def param_dim(self) -> int:
+        """P: the width of HybridAction.param."""
+        return sum(self.param_sizes)
+
+    def param_slice(self, kind: int) -> slice:
+        """The columns of HybridAction.param that belong to `kind`."""
+        start = sum(self.param_sizes[:kind])
+        return slice(start, start + self.param_sizes[kind])
+
+    @property
+    def param_kind(self) -> np.ndarray:
+        """i32[P]: the kind each parameter column belongs to."""
+        return np.repeat(np.arange(self.num_kinds), self.param_sizes).astype(np.int32)
+
+    @property
     def noop_param(self) -> np.ndarray:
         """Where kind k with this parameter (any, for a kind without one) leaves the world as doing
         nothing would; every such no-op has the same effect, so DQN keeps only one of them."""
@@ -124,9 +149,23 @@ class Environment:
     def graph(self, state):  # -> (neighbors i32[N, K], mask bool[N, K])
         raise NotImplementedError
 
+    def clip_params(self, action: HybridAction) -> tuple[jax.Array, jax.Array]:
+        """Return (kind i32[N], param f[N, P]): the kind clipped into range and every parameter
+        clipped to [param_low, param_high]. NaN parameters become param_low, ±inf the matching
+        bound. Envs whose kinds take several numbers slice the result with `param_slice`."""
+        kind = jnp.clip(jnp.asarray(action.kind).astype(jnp.int32), 0, self.num_kinds - 1)
+        low = jnp.asarray(self.param_low, float_dtype())
+        high = jnp.asarray(self.param_high, float_dtype())
+        param = jnp.asarray(action.param, float_dtype())
+        param = jnp.where(jnp.isnan(param), low, param)
+        return kind, jnp.clip(param, low, high)
+
     def clip_action(self, action: HybridAction) -> tuple[jax.Array, jax.Array]:
-        """Return (kind i32[N], param f[N]): the kind clipped into range and its parameter clipped
-        to [param_low, param_high]. NaN parameters become param_low, ±inf the matching bound."""
+        """For envs with one parameter per kind (P = K): return (kind i32[N], param f[N]), the
+        kind clipped into range and its own parameter clipped to [param_low, param_high]. NaN
+        parameters become param_low, ±inf the matching bound."""
+        if self.param_dim != self.num_kinds:
+            raise TypeError(f"{self.name}: clip_action needs one number per kind; use clip_params")
         kind = jnp.clip(jnp.asarray(action.kind).astype(jnp.int32), 0, self.num_kinds - 1)
         low = jnp.asarray(self.param_low, float_dtype())
         high = jnp.asarray(self.param_high, float_dtype())
@@ -143,7 +182,7 @@ class Environment:
         kind = jax.random.randint(k_kind, (n,), 0, self.num_kinds)
         param = jax.random.uniform(
             k_param,
-            (n, self.num_kinds),
+            (n, self.param_dim),
             float_dtype(),
             jnp.asarray(self.param_low, float_dtype()),
             jnp.asarray(self.param_high, float_dtype()),

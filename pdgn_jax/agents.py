@@ -72,7 +72,7 @@ class ParamAgent:
         self.low = jnp.asarray(env.param_low, jnp.float32)
         self.high = jnp.asarray(env.param_high, jnp.float32)
         self.actor = Actor(
-            num_kinds=env.num_kinds,
+            num_params=env.param_dim,
             encoder_hidden=config.encoder_hidden,
             encoder_out=config.encoder_out,
             n_conv=config.relation_kernels,
@@ -82,7 +82,8 @@ class ParamAgent:
             log_std_min=config.log_std_min,
             log_std_max=config.log_std_max,
         )
-        self.critic = Critic(env.num_kinds, config.critic_hidden, config.multipass)
+        param_kind = tuple(int(k) for k in env.param_kind)
+        self.critic = Critic(env.num_kinds, config.critic_hidden, config.multipass, param_kind)
         critic_lr, actor_lr = step_sizes(config)
         self.critic_opt, self.actor_opt = optimizer(config, critic_lr), optimizer(config, actor_lr)
         # TRR is a term of the loss only with λ > 0 and attention to regularise; otherwise it is
@@ -99,7 +100,7 @@ class ParamAgent:
         k_actor, k_critic = jax.random.split(key)
         obs, neighbors, mask = self._dummy()
         actor = self.actor.init(k_actor, obs, neighbors, mask)
-        critic = self.critic.init(k_critic, obs, jnp.zeros((obs.shape[0], self.num_kinds)))
+        critic = self.critic.init(k_critic, obs, jnp.zeros((obs.shape[0], self.env.param_dim)))
         return ParamAgentState(
             actor=actor,
             critic=critic,
@@ -219,25 +220,38 @@ class DQNState:
 
 
 def discrete_actions(env, bins: int) -> tuple[np.ndarray, np.ndarray]:
-    """DQN's action set: (kind i32[A], param f32[A]), one action per distinct effect. Each kind
-    with a parameter gets `bins` evenly spaced values over its range (ends included); a kind
-    without one appears once. The env's no-ops (`noop_param`: spread's no_action and its moves of
-    magnitude 0, engagement's accelerate 0 and turn 0) all do the same thing: the first is kept."""
+    """DQN's action set: (kind i32[A], param f32[A, P]), one action per distinct effect; each
+    row of `param` is a whole HybridAction.param row (zeros outside the kind's columns).
+
+    Each kind with a parameter gets `bins` evenly spaced values over each of its parameters'
+    ranges (ends included; a kind with s numbers gets the bins^s grid); a kind without one
+    appears once. The env's no-ops (`noop_param`: spread's no_action and its moves of magnitude
+    0, engagement's accelerate 0 and turn 0) all do the same thing: the first is kept."""
     noop = np.asarray(env.noop_param, np.float64)
+    low_all = np.asarray(env.param_low, np.float64)
+    high_all = np.asarray(env.param_high, np.float64)
     kinds, params, have_noop = [], [], False
     for k in range(env.num_kinds):
-        low, high = float(env.param_low[k]), float(env.param_high[k])
-        values = np.linspace(low, high, bins) if env.kind_has_param[k] else np.array([low])
+        cols = env.param_slice(k)
+        low, high = low_all[cols], high_all[cols]
+        if env.kind_has_param[k]:
+            axes = [np.linspace(lo, hi, bins) for lo, hi in zip(low, high)]
+            values = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(low))
+        else:
+            values = low[None, :]
         for v in values:
             # linspace may miss the no-op by rounding; a grid step is ≥ range / (bins − 1)
-            close = abs(v - noop[k]) <= 1e-6 * (high - low)
-            is_noop = not np.isnan(noop[k]) and (close or not env.kind_has_param[k])
+            single = len(v) == 1 and not np.isnan(noop[k])
+            close = single and abs(v[0] - noop[k]) <= 1e-6 * (high[0] - low[0])
+            is_noop = single and (close or not env.kind_has_param[k])
             if is_noop and have_noop:
                 continue
             have_noop |= is_noop
+            row = np.zeros(env.param_dim)
+            row[cols] = v
             kinds.append(k)
-            params.append(v)
-    return np.asarray(kinds, np.int32), np.asarray(params, np.float32)
+            params.append(row)
+    return np.asarray(kinds, np.int32), np.asarray(params, np.float32).reshape(-1, env.param_dim)
 
 
 class DQNAgent:
@@ -258,10 +272,7 @@ class DQNAgent:
         return DQNState(q=q, q_target=q, opt=self.opt.init(q), steps=jnp.zeros((), jnp.int32))
 
     def to_hybrid(self, action: jax.Array) -> HybridAction:
-        kind = self.action_kind[action]
-        param = jnp.zeros((action.shape[0], self.env.num_kinds), jnp.float32)
-        param = param.at[jnp.arange(action.shape[0]), kind].set(self.action_param[action])
-        return HybridAction(kind=kind, param=param)
+        return HybridAction(kind=self.action_kind[action], param=self.action_param[action])
 
     def act(self, state, obs, neighbors, mask, env_state, key, epsilon, greedy: bool):
         del neighbors, mask, env_state

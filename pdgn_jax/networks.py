@@ -103,12 +103,12 @@ class RelationKernel(nn.Module):
 class Actor(nn.Module):
     """Encoder → `n_conv` relation kernels → DenseNet concat [h0, h1, …] → Gaussian policy head.
 
-    Returns (mean f[..., N, K], log_std f[..., N, K], attention f[..., n_conv, N, heads, K+1]) in
+    Returns (mean f[..., N, P], log_std f[..., N, P], attention f[..., n_conv, N, heads, K+1]) in
     the unsquashed space; `policy` turns them into parameters within each kind's range. With
     n_conv = 0 this is P-DQN's actor (encoder → Gaussian head).
     """
 
-    num_kinds: int
+    num_params: int  # P: every kind's parameters side by side (= K where each kind has one)
     encoder_hidden: Sequence[int]
     encoder_out: int
     n_conv: int
@@ -130,8 +130,8 @@ class Actor(nn.Module):
         x = jnp.concatenate(features, axis=-1)
         for width in self.policy_hidden:  # the shared trunk of the mean and log-std heads
             x = nn.relu(dense(width)(x))
-        mean = dense(self.num_kinds, "mean")(x)
-        log_std = jnp.clip(dense(self.num_kinds, "log_std")(x), self.log_std_min, self.log_std_max)
+        mean = dense(self.num_params, "mean")(x)
+        log_std = jnp.clip(dense(self.num_params, "log_std")(x), self.log_std_min, self.log_std_max)
         if attentions:
             attention = jnp.stack(attentions, axis=-4)
         else:
@@ -151,22 +151,25 @@ def policy(mean: jax.Array, log_std: jax.Array, low: jax.Array, high: jax.Array)
 class Critic(nn.Module):
     """Q(o_i, x) for every kind from [o_i, x_all] (P-DQN's single pass).
 
-    With `multipass` (MP-DQN), pass k sees only x_k (the other parameters zeroed) and supplies
-    Q_k, which removes the spurious dependence of Q_k on x_j, j ≠ k.
-    obs f[..., obs_dim], x f[..., K] (normalised to [−1, 1]) -> Q f[..., K]
+    With `multipass` (MP-DQN), pass k sees only kind k's parameters (the others zeroed) and
+    supplies Q_k, which removes the spurious dependence of Q_k on x_j, j ≠ k.
+    obs f[..., obs_dim], x f[..., P] (normalised to [−1, 1]) -> Q f[..., K]. `param_kind` (the
+    kind of each of the P columns) defaults to one column per kind.
     """
 
     num_kinds: int
     hidden: Sequence[int]
     multipass: bool = False
+    param_kind: tuple[int, ...] | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, x: jax.Array) -> jax.Array:
         net = MLP(self.hidden, self.num_kinds, name="q")
         if not self.multipass:
             return net(jnp.concatenate([obs, x], axis=-1))
-        eye = jnp.eye(self.num_kinds, dtype=x.dtype)
-        x_k = x[..., None, :] * eye  # [..., K passes, K]
+        columns = self.param_kind if self.param_kind is not None else range(self.num_kinds)
+        own = jnp.arange(self.num_kinds)[:, None] == jnp.asarray(columns)[None, :]  # [K, P]
+        x_k = x[..., None, :] * own.astype(x.dtype)  # [..., K passes, P]
         obs_k = jnp.broadcast_to(
             obs[..., None, :], (*obs.shape[:-1], self.num_kinds, obs.shape[-1])
         )

@@ -34,14 +34,16 @@ def record_rollout(trainer, agent_state, key):
     """The trainer's greedy evaluation episode (`Trainer.rollout`, no ε), recording every state.
 
     -> dict of arrays with a leading [max_steps] axis: state (s_t), next_state (s_{t+1}),
-    neighbors/neighbor_mask (the graph acted on) and next_*, kind, param (clipped, of the chosen
-    kind), reward (mean over agents), done, valid (the steps before a termination, as the trainer
-    counts them in the episode reward; mission rally steps included), and the env's fire outcome
-    where it reports one; episode_reward is the rollout's own (a scalar)."""
+    neighbors/neighbor_mask (the graph acted on) and next_*, kind, param (clipped; of the chosen
+    kind where each kind has one number, else all P), reward (mean over agents), done, valid
+    (the steps before a termination, as the trainer counts them in the episode reward; mission
+    rally steps included), and the env's fire outcome where it reports one; episode_reward is
+    the rollout's own (a scalar)."""
     traj, _, episode_reward, extra = trainer.rollout(agent_state, key, 0.0, True, record=True)
-    kind, param = jax.vmap(lambda k, p: trainer.env.clip_action(HybridAction(kind=k, param=p)))(
-        traj.kind, traj.param
-    )
+    env = trainer.env
+    # one number per kind: the chosen kind's own (f[T, N]); otherwise every column (f[T, N, P])
+    clip = env.clip_action if env.param_dim == env.num_kinds else env.clip_params
+    kind, param = jax.vmap(lambda k, p: clip(HybridAction(kind=k, param=p)))(traj.kind, traj.param)
     info = extra["info"]
     out = {
         "state": extra["state"],

@@ -81,7 +81,7 @@ class Trainer:
             obs=jnp.zeros((n, env.obs_dim), f),
             action=jnp.zeros((n,), jnp.int32),
             kind=jnp.zeros((n,), jnp.int32),
-            param=jnp.zeros((n, env.num_kinds), f),
+            param=jnp.zeros((n, env.param_dim), f),
             neighbors=jnp.zeros((n, env.num_neighbors), jnp.int32),
             neighbor_mask=jnp.zeros((n, env.num_neighbors), bool),
             reward=jnp.zeros((n,), f),

@@ -240,7 +240,7 @@ def test_dqn_action_set_and_hybrid_mapping():
     kinds, params = discrete_actions(env, 3)
     # no_action once, then each move kind at {0.5, 1}: a move of magnitude 0 is no_action again
     np.testing.assert_array_equal(kinds, [0, 1, 1, 2, 2, 3, 3, 4, 4])
-    np.testing.assert_allclose(params, [0, 0.5, 1, 0.5, 1, 0.5, 1, 0.5, 1])
+    np.testing.assert_allclose(params[np.arange(9), kinds], [0, 0.5, 1, 0.5, 1, 0.5, 1, 0.5, 1])
     agent = DQNAgent(dataclasses.replace(config, dqn_bins=3), env)
     action = agent.to_hybrid(jnp.array([0, 2, 4, 8, 5]))
     np.testing.assert_array_equal(action.kind, [0, 1, 2, 4, 3])

@@ -16,10 +16,18 @@ def env_of(name):
     return make_env(resolve(name, "dqn", "smoke"))
 
 
+def own(kinds, params):
+    """Each action's own parameter (rows are whole HybridAction.param rows, one column per kind
+    in these envs)."""
+    return params[np.arange(len(kinds)), kinds]
+
+
 def test_spread_keeps_no_action_once_and_drops_zero_moves():
     kinds, params = discrete_actions(env_of("spread"), 3)
     np.testing.assert_array_equal(kinds, [0, 1, 1, 2, 2, 3, 3, 4, 4])
-    np.testing.assert_allclose(params, [0, 0.5, 1, 0.5, 1, 0.5, 1, 0.5, 1])
+    np.testing.assert_allclose(own(kinds, params), [0, 0.5, 1, 0.5, 1, 0.5, 1, 0.5, 1])
+    # the other kinds' columns stay zero
+    np.testing.assert_array_equal(np.count_nonzero(params, axis=1) <= 1, True)
 
 
 @pytest.mark.parametrize(
@@ -34,13 +42,13 @@ def test_spread_keeps_no_action_once_and_drops_zero_moves():
 def test_engagement_keeps_one_zero_control(bins, kinds, params):
     got_kinds, got_params = discrete_actions(env_of("engagement"), bins)
     np.testing.assert_array_equal(got_kinds, kinds)
-    np.testing.assert_allclose(got_params, params, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(own(got_kinds, got_params), params, rtol=1e-6, atol=1e-6)
 
 
 def test_an_env_without_no_ops_keeps_the_full_grid():
     kinds, params = discrete_actions(env_of("probe"), 3)
     np.testing.assert_array_equal(kinds, [0, 0, 0, 1, 1, 1, 2, 2, 2])
-    np.testing.assert_allclose(params, [-1, 0, 1] * 3)
+    np.testing.assert_allclose(own(kinds, params), [-1, 0, 1] * 3)
 
 
 def outcomes(env, kinds, params):

@@ -164,9 +164,9 @@ SEEDS = st.integers(0, 2**32 - 1)
 
 
 def actions(env, steps: int):
-    """(kinds i32[T, N], params f32[T, N, K]): kinds far outside [0, K), params NaN, ±inf,
+    """(kinds i32[T, N], params f32[T, N, P]): kinds far outside [0, K), params NaN, ±inf,
     ±1e6, ±f32 max, subnormal, the bounds, or uniform in 3× the widest bound."""
-    n, k = env.num_agents, env.num_kinds
+    n, k, p = env.num_agents, env.num_kinds, env.param_dim
     bounds = [float(b) for b in (*env.param_low, *env.param_high)]
     span = 3 * max(abs(b) for b in bounds)
     special = [math.nan, math.inf, -math.inf, 1e6, -1e6, F32_MAX, -F32_MAX, 0.0, -0.0]
@@ -175,7 +175,7 @@ def actions(env, steps: int):
     kind = st.one_of(st.integers(-2, k + 1), st.sampled_from([-(2**31), 2**31 - 1]))
     return st.tuples(
         hnp.arrays(np.int32, (steps, n), elements=kind),
-        hnp.arrays(np.float32, (steps, n, k), elements=param),
+        hnp.arrays(np.float32, (steps, n, p), elements=param),
     )
 
 
@@ -351,7 +351,8 @@ def test_overrides_accept_or_refuse_in_one_line(name, tally):
         count["accepted"] += 1
         low, high = np.asarray(env.param_low), np.asarray(env.param_high)
         assert env.num_agents >= 1 and env.max_steps >= 1 and env.obs_dim >= 1
-        assert low.shape == high.shape == (env.num_kinds,) == env.kind_has_param.shape
+        assert low.shape == high.shape == (env.param_dim,)
+        assert env.kind_has_param.shape == (env.num_kinds,) == (len(env.param_sizes),)
         assert (low <= high).all() and env.num_neighbors >= 0
 
     prop()

@@ -73,7 +73,7 @@ def test_kernel_is_invariant_to_the_order_of_neighbour_slots(graph):
 def test_actor_densenet_concat_and_squashed_parameters(graph):
     h, neighbors, mask = graph
     actor = Actor(
-        num_kinds=3,
+        num_params=3,
         encoder_hidden=(8,),
         encoder_out=4,
         n_conv=2,
@@ -99,7 +99,7 @@ def test_actor_densenet_concat_and_squashed_parameters(graph):
 
 def test_kaiming_initialisation():
     actor = Actor(
-        num_kinds=3,
+        num_params=3,
         encoder_hidden=(256,),
         encoder_out=64,
         n_conv=0,
