@@ -41,7 +41,20 @@ STAT_ROWS = {
 }
 # The published table an experiment is compared with lives with the experiment:
 # experiments/<env>.py's PAPER_TABLE (this paper's numbers, copied so a fresh clone has them).
+# A table without its own "source" is this paper's.
 PAPER_SOURCE = "P-DGN, Biomimetics 2026, 11(4), 232"
+# What a seed's final number is, unless experiments/<env>.py declares METRIC = (column, label):
+# the metrics.jsonl column of the evaluations and how the report names it (Goal: P(goal)).
+DEFAULT_METRIC = ("test_reward", "test reward")
+
+
+def experiment_metric(env: str) -> tuple[str, str]:
+    """(metrics.jsonl column, label) of the final number experiments/<env>.py reports."""
+    try:
+        module = importlib.import_module(f"experiments.{env}")
+    except ModuleNotFoundError:
+        return DEFAULT_METRIC
+    return tuple(getattr(module, "METRIC", DEFAULT_METRIC))
 
 
 def build_report(
@@ -64,7 +77,9 @@ def build_report(
     paths = find_runs(root)
     if not paths:
         raise ReportError(f"no run directories (folders with a config.json) below {root}")
-    runs = [load_run(p) for p in paths]
+    env = load_run(paths[0]).config["env"]  # mixed envs are refused below (collect)
+    metric, label = experiment_metric(env)
+    runs = [load_run(p, metric) for p in paths]
     if algos is not None:
         missing = sorted(set(algos) - {r.algo for r in runs})
         if missing:
@@ -81,6 +96,7 @@ def build_report(
         "env_overrides": algos[0].runs[0].config.get("env_overrides") or {},
         "presets": sorted({str(r.config.get("preset")) for a in algos for r in a.runs}),
         "final_window": final_window,
+        "metric": {"key": metric, "label": label},
         "algorithms": [_algo_entry(a, root) for a in algos],
         "left_out_runs": [
             {**_run_entry(r, root), "algo": r.algo, "name": display_name(r.algo)} for r in failed
@@ -209,14 +225,36 @@ def _paper(algos: list[Algo]) -> dict | None:
     if paper is None:
         return None
     results = {display_name(k): v for k, v in paper["results"].items()}
+    verdicts = _verdicts(paper, algos)
     overrides = {json.dumps(r.config.get("env_overrides") or {}) for a in algos for r in a.runs}
     env_differs = sorted(overrides - {json.dumps(_paper_env_overrides(algos[0].runs[0]))})
     return {
         **paper,
         "results": results,
-        "source": PAPER_SOURCE,
+        "source": paper.get("source", PAPER_SOURCE),
+        "verdicts": verdicts,
         "env_differs": [json.loads(o) for o in env_differs],  # our env settings unlike the paper's
     }
+
+
+def _verdicts(paper: dict, algos: list[Algo]) -> list[dict]:
+    """The table's targets (chosen before looking, in experiments/<env>.py): for each algorithm,
+    does the mean over seeds of the final number reach `mean_at_least` with at least `seeds`
+    seeds? One entry per target, with what was measured."""
+    ours = {a.algo: np.array(list(a.finals.values())) for a in algos}
+    out = []
+    for algo, target in (paper.get("targets") or {}).items():
+        finals = ours.get(algo)
+        entry = {"algo": algo, "name": display_name(algo), **target}
+        if finals is None:
+            out.append({**entry, "measured": None, "n": 0, "met": None, "why": "not run"})
+            continue
+        mean, n = float(np.mean(finals)), len(finals)
+        enough = n >= target.get("seeds", 1)
+        met = bool(mean >= target["mean_at_least"]) if enough else None
+        why = "" if enough else f"only {n} seeds, the target needs {target['seeds']}"
+        out.append({**entry, "measured": mean, "n": n, "met": met, "why": why})
+    return out
 
 
 def _preset(run, preset: str) -> dict | None:

@@ -65,6 +65,7 @@ class Run:
     evals: dict[int, list[tuple[int, float | None]]] = field(default_factory=dict)
     summary_error: str | None = None  # why summary.json could not be read
     metrics_error: str | None = None  # why metrics.jsonl is corrupt: the run is left out whole
+    metric: str = "test_reward"  # the metrics.jsonl column read as the evaluations
 
     @property
     def failed(self) -> bool:
@@ -164,7 +165,9 @@ def _read_rows(path: Path) -> tuple[dict, list[str], str | None]:
     return rows, notes, None
 
 
-def load_run(path: Path) -> Run:
+def load_run(path: Path, metric: str = "test_reward") -> Run:
+    """One run directory; its evaluations are the `metric` column of metrics.jsonl (the final
+    metric an experiment declares: test_reward, or e.g. test_success for Goal's P(goal))."""
     config = _read_json(path / "config.json")
     missing = [k for k in ("env", "algo", "seeds") if k not in config]
     if missing:
@@ -188,16 +191,26 @@ def load_run(path: Path) -> Run:
         train[seed] = _series(rewards)
         # an evaluation row: a scheduled evaluation episode, or any row with a test reward
         evals[seed] = [
-            (e, _finite(r.get("test_reward")))
+            (e, _finite(r.get(metric)))
             for e, r in mine
-            if r.get("test_reward") is not None or _is_eval_episode(config, e)
+            if r.get(metric) is not None or _is_eval_episode(config, e)
         ]
         test[seed] = _series(evals[seed])
     if bad_train:
         notes.append(f"{bad_train} non-finite train reward(s) left out of the curves")
     logged = {seed: sum(1 for s, _ in rows if s == seed) for seed in config["seeds"]}
     return Run(
-        path, config, summary, train, test, notes, logged, evals, summary_error, metrics_error
+        path,
+        config,
+        summary,
+        train,
+        test,
+        notes,
+        logged,
+        evals,
+        summary_error,
+        metrics_error,
+        metric,
     )
 
 
@@ -233,7 +246,7 @@ def incomplete_reasons(run: Run) -> list[str]:
 
 def _summary_disagrees(run: Run) -> bool:
     """A finished run's summary must restate its last evaluations (a trainer bug otherwise)."""
-    finals = (run.summary or {}).get("final_test_reward")
+    finals = (run.summary or {}).get(f"final_{run.metric}")
     if not isinstance(finals, list) or len(finals) != len(run.seeds):
         return False
     last = [run.test[s][1][-1] if len(run.test[s][1]) else None for s in run.seeds]

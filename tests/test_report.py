@@ -128,7 +128,7 @@ def test_cli_end_to_end(tmp_path, capsys):
         "A Kruskal–Wallis H test on the final test reward of 5 runs per algorithm (P-DGN-R: 4) "
         "found a statistically significant difference between the algorithms (H = "
     ) in md
-    assert "mean of its last 2 evaluations" in md and "Beside the paper's Table 5" in md
+    assert "mean of its last 2 evaluations" in md and "Beside the published Table 5" in md
     assert md.index("## Warnings") < md.index("## Final test reward")
     assert "P-DGN-R has 4 seeds" in capsys.readouterr().err
     svg = (root / "figures/learning_curves.svg").read_text()

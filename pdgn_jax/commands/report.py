@@ -118,7 +118,8 @@ def kw_sentence(report: dict) -> str:
         return f"A Kruskal–Wallis H test on {runs} could not be computed: all final rewards tie."
     found = "a" if kw["significant"] else "no"
     return (
-        f"A Kruskal–Wallis H test on the final test reward of {runs} found {found} statistically "
+        f"A Kruskal–Wallis H test on the final {_label(report)} of {runs} found {found} "
+        "statistically "
         f"significant difference between the algorithms (H = {kw['H']:.2f}, df = {kw['df']}, "
         f"p = {fmt_p(kw['p'])}; α = {report['alpha']})."
     )
@@ -145,9 +146,13 @@ def final_definition(report: dict) -> str:
     )
     at = f"episode {eps[0]}" if len(eps) == 1 else f"episodes {eps[0]}–{eps[-1]}"
     return (
-        f"The final test reward of a seed is {what} ({at}; greedy kind, mean parameters, no ε; "
-        "mean over the evaluation episodes)."
+        f"The final {_label(report)} of a seed is {what} ({at}; greedy kind, mean parameters, "
+        "no ε; mean over the evaluation episodes)."
     )
+
+
+def _label(report: dict) -> str:
+    return (report.get("metric") or {}).get("label", "test reward")
 
 
 def title(report: dict) -> str:
@@ -183,7 +188,7 @@ def markdown(report: dict) -> str:
         lines += ["## Warnings (read before the numbers)", ""]
         lines += [f"- {w}" for w in report["warnings"]] + [""]
     seeds = {n: v["n"] for n, v in values.items()}
-    lines += ["## Final test reward", ""]
+    lines += [f"## Final {_label(report)}", ""]
     lines += _md_table(
         ["", *names],
         [[label, *(fmt(values[n][k]) for n in names)] for k, label in STAT_ROWS.items()]
@@ -191,7 +196,7 @@ def markdown(report: dict) -> str:
     )
     lines += [
         "",
-        f"Table 1. Final test reward over {_runs_phrase(seeds, 'seeds')}: mean, "
+        f"Table 1. Final {_label(report)} over {_runs_phrase(seeds, 'seeds')}: mean, "
         "standard deviation (sample, ddof = 1), best (max), median, worst (min). "
         + final_definition(report),
         "",
@@ -249,22 +254,47 @@ def _paper_section(report: dict, names: list[str]) -> list[str]:
     paper, ours = report["paper"], report["table"]["values"]
     both = [n for n in names if n in paper["results"]]
     header = [""] + [f"{n} {who}" for n in both for who in ("(ours)", "(paper)")]
+    digits = paper.get("digits", 2)
     rows = [
-        [label, *(fmt(src[n][k]) for n in both for src in (ours, paper["results"]))]
+        [label, *(fmt(src[n].get(k), digits) for n in both for src in (ours, paper["results"]))]
         for k, label in STAT_ROWS.items()
     ]
+    runs = paper.get("runs", 5)
+    runs = f"{runs} runs" if runs else "runs (number not found in the stored text)"
     return [
-        f"### Beside the paper's {paper['table']}",
+        f"### Beside the published {paper['table']}",
         "",
         *_md_table(header, rows),
         "",
-        f"Paper: {paper['source']}, {paper['table']}, 5 runs of {paper['episodes']} episodes per "
-        f"algorithm; ours: preset {', '.join(report['presets'])}, {_episodes(report)} episodes. "
-        "Algorithms the paper's table "
-        "lacks appear in Table 1 only.",
+        f"Published: {paper['source']}, {paper['table']}, {runs} of {paper['episodes']} "
+        f"episodes per algorithm; ours: preset {', '.join(report['presets'])}, "
+        f"{_episodes(report)} episodes. Algorithms the published table lacks appear in Table 1 "
+        "only; — marks a number the published table does not give."
+        + (f" {paper['note']}" if paper.get("note") else ""),
         *_env_caveat(paper),
         "",
+        *_verdict_lines(report, paper),
     ]
+
+
+def _verdict_lines(report: dict, paper: dict) -> list[str]:
+    """What reproduces: each target of the experiment (fixed before any run) against ours."""
+    if not paper.get("verdicts"):
+        return []
+    lines = ["#### What reproduces", ""]
+    for v in paper["verdicts"]:
+        target = f"mean final {_label(report)} ≥ {v['mean_at_least']} over ≥ {v.get('seeds', 1)}"
+        if v["met"] is None:
+            got = f"not decided ({v['why']})"
+            if v["measured"] is not None:
+                got += f"; mean {fmt(v['measured'], 3)} over {v['n']} seeds"
+        else:
+            word = "**reproduces**" if v["met"] else "**does not reproduce**"
+            got = f"{word}: mean {fmt(v['measured'], 3)} over {v['n']} seeds"
+        published = v.get("published")
+        pub = f" (published {published})" if published is not None else ""
+        lines.append(f"- {v['name']}: target {target} seeds{pub}: {got}.")
+    return [*lines, ""]
 
 
 def _env_caveat(paper: dict) -> list[str]:
