@@ -34,8 +34,11 @@ def write_run(
     summary: bool = True,
     status: str = "finished",
     extra_config: dict | None = None,
+    metric: str = "test_reward",
 ) -> Path:
-    """Write one run; `evals[seed]` overrides the test rewards at the evaluation episodes."""
+    """Write one run; `evals[seed]` overrides the test rewards at the evaluation episodes. With
+    another `metric` (e.g. test_success) the evaluations go to that column and test_reward gets
+    other numbers (100 × them), so a report reading the wrong column is caught."""
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     seeds = list(range(len(finals))) if seeds is None else seeds
@@ -68,6 +71,11 @@ def write_run(
                     "seed": s,
                     "train_reward": trend - 3 + 2 * math.sin(e + 7 * i),
                     "test_reward": test,
+                    **(
+                        {metric: test, "test_reward": None if test is None else 100 * test}
+                        if metric != "test_reward"
+                        else {}
+                    ),
                     "epsilon": max(0.1, 1 - 0.01 * e),
                     "critic_loss": None,
                     "actor_loss": None,

@@ -210,3 +210,44 @@ def test_preset_changes_count_the_presets_per_algorithm_settings(tmp_path, monke
     rep, _ = report.build_report(root)
     changed = {a["algo"]: a["runs"][0]["changed"] for a in rep["algorithms"]}
     assert changed == {"pdgn": {"lr_critic": 1e-3}, "dqn": {}}
+
+
+def test_an_experiments_metric_and_targets_decide_what_reproduces(tmp_path, monkeypatch):
+    """An experiment that reports another final number (Goal: P(goal), column test_success)
+    gets it read from that column, named in the report, and judged against the targets its
+    PAPER_TABLE fixed before any run: met, missed, or undecided for lack of seeds."""
+    import sys
+    import types
+
+    fake = types.ModuleType("experiments.fakegoal")
+    fake.METRIC = ("test_success", "P(goal)")
+    fake.PAPER_TABLE = {
+        "table": "results table",
+        "source": "Someone et al.",
+        "episodes": 20,
+        "runs": None,
+        "digits": 3,
+        "results": {"pdgn": {"mean": 0.5}, "pdqn": {"mean": 0.9}},
+        "targets": {
+            "pdgn": {"mean_at_least": 0.6, "seeds": 5, "published": 0.5},
+            "pdqn": {"mean_at_least": 0.6, "seeds": 5},
+            "dqn": {"mean_at_least": 0.1, "seeds": 10},
+        },
+    }
+    monkeypatch.setitem(sys.modules, "experiments.fakegoal", fake)
+    succ = {"pdgn": [0.7, 0.8, 0.6, 0.9, 0.65], "pdqn": [0.1, 0.2, 0.3, 0.2, 0.1]}
+    succ["dqn"] = [0.4, 0.5, 0.45]
+    for algo, finals in succ.items():
+        write_run(tmp_path / algo, algo, finals, env="fakegoal", metric="test_success")
+    rep, _ = report.build_report(tmp_path)
+    assert rep["metric"] == {"key": "test_success", "label": "P(goal)"}
+    assert rep["table"]["values"]["P-DGN"]["mean"] == pytest.approx(np.mean(succ["pdgn"]))
+    verdicts = {v["algo"]: v for v in rep["paper"]["verdicts"]}
+    assert verdicts["pdgn"]["met"] is True and verdicts["pdqn"]["met"] is False
+    assert verdicts["dqn"]["met"] is None and "only 3 seeds" in verdicts["dqn"]["why"]
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "## Final P(goal)" in md and "Someone et al." in md
+    target = "target mean final P(goal) ≥ 0.6 over ≥ 5 seeds"
+    assert f"P-DGN: {target} (published 0.5): **reproduces**" in md
+    assert f"P-DQN: {target}: **does not reproduce**" in md
