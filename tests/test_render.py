@@ -19,6 +19,7 @@ from PIL import Image
 from envs_jax import render
 from envs_jax.engagement import EngagementConfig
 from envs_jax.fire import HIT, NO_FIRE
+from envs_jax.platform import PlatformConfig
 from envs_jax.spread import SpreadConfig
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
@@ -260,6 +261,49 @@ def fire_rays(canvas):
         if isinstance(c, LineCollection) and np.allclose(c.get_colors()[0][:3], RED)
     ]
     return [s for c in red for s in c.get_segments()]
+
+
+def platform_episode():
+    c = PlatformConfig()
+    enemies = np.array([[[230.0, 40.0], [730.0, 40.0]], [[201.5, 40.0], [730.0, 40.0]]] * 2)
+    return render.Episode(
+        env="platform",
+        config=c,
+        states={
+            "player_pos": np.array([[0.0, 40.0], [114.7, 40.0], [1035.0, 40.0]]),
+            "player_vel": np.zeros((3, 2)),
+            "enemy_pos": enemies[:3],
+            "enemy_dx": np.array([[-30.0, -30.0], [30.0, -30.0], [30.0, -30.0]]),
+            "t": np.arange(3),
+        },
+        neighbors=np.zeros((3, 1, 0), int),
+        neighbor_mask=np.zeros((3, 1, 0), bool),
+        reward=np.array([0.11, 0.89]),
+        steps={"kind": np.array([[1], [0]]), "param": np.array([[300.0], [30.0]])},
+    )
+
+
+def test_platform_drawing_shows_the_boxes_to_scale_and_the_action():
+    from matplotlib.patches import Rectangle
+
+    ep = platform_episode()
+    canvas = render.canvas(ep)
+    render.draw(canvas, ep, 1)
+    boxes = [p for p in canvas.map.patches if isinstance(p, Rectangle)]
+    platforms = sorted((p.get_x(), p.get_width()) for p in boxes if p.get_height() == 40.0)
+    assert platforms == [(0.0, 250.0), (475.0, 275.0), (985.0, 50.0)]
+    red = [p for p in boxes if np.allclose(p.get_facecolor()[:3], RED)]
+    assert sorted((p.get_x(), p.get_y()) for p in red) == [(201.5, 40.0), (730.0, 40.0)]
+    player = [p for p in boxes if p.get_zorder() == 5]
+    assert len(player) == 1 and (player[0].get_x(), player[0].get_width()) == (114.7, 20.0)
+    assert any(np.allclose(line.get_xdata(), 1035.0) for line in canvas.map.lines)  # the goal
+    side = " ".join(t.get_text() for t in canvas.side.texts)
+    assert "action: run 30.0" in side and "range 0–30" in side  # a_1, taken in s_1
+    assert "step 1/2 · episode reward 0.110" in canvas.fig.get_suptitle()
+    render.draw(canvas, ep, 0)
+    assert "action: hop 300.0" in " ".join(t.get_text() for t in canvas.side.texts)
+    render.draw(canvas, ep, 2)
+    assert "final state: goal reached" in " ".join(t.get_text() for t in canvas.side.texts)
 
 
 def test_frame_indices_always_end_on_the_final_state():

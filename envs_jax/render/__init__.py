@@ -1,4 +1,5 @@
-"""Drawings of recorded episodes: spread (paper Fig. 8) and target engagement (Fig. 5, 7).
+"""Drawings of recorded episodes: spread (paper Fig. 8), target engagement (Fig. 5, 7) and
+Platform (Masson et al. 2016).
 
 Everything here takes numpy arrays (an `Episode`) and computes nothing in JAX: record an episode
 with any policy (`pdgn render` replays a run's greedy evaluation), then draw frames, a GIF
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from envs_jax.render.common import RED, Canvas, Episode, frame_indices, graph_edges
 from envs_jax.render.engagement import draw_engagement
+from envs_jax.render.platform import draw_platform
 from envs_jax.render.spread import draw_spread
 
 __all__ = [
@@ -27,6 +29,7 @@ __all__ = [
     "canvas",
     "draw",
     "draw_engagement",
+    "draw_platform",
     "draw_spread",
     "frame_indices",
     "graph_edges",
@@ -36,8 +39,9 @@ __all__ = [
 
 
 # FIGURES, GIF, PNG
-DRAW = {"spread": draw_spread, "engagement": draw_engagement}
-FIGSIZE = {"spread": (8.0, 5.6), "engagement": (10.0, 6.8)}  # inches: map + side panel
+DRAW = {"spread": draw_spread, "engagement": draw_engagement, "platform": draw_platform}
+# inches: map + side panel
+FIGSIZE = {"spread": (8.0, 5.6), "engagement": (10.0, 6.8), "platform": (12.0, 2.9)}
 
 
 def canvas(episode: Episode) -> Canvas:
