@@ -28,6 +28,7 @@ a NaN parameter becomes the kind's lower bound (the original's np.clip propagate
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -201,6 +202,17 @@ class PlatformState:
     t: jax.Array  # i32, macro-actions taken this episode
 
 
+class _Loop(NamedTuple):
+    """The carry of one macro-action's sub-step loop."""
+
+    i: jax.Array  # i32, sub-steps run
+    state: PlatformState
+    reward: jax.Array  # f, the last sub-step's (progress since the macro-action began)
+    terminal: jax.Array  # bool
+    success: jax.Array  # bool, the goal reached
+    running: jax.Array  # bool, the original's `running`
+
+
 class Platform(Environment):
     """Single-agent Platform with macro-actions; obs f[1, 9] = 2·features − 1 (Bester et al.)."""
 
@@ -249,29 +261,30 @@ class Platform(Environment):
         return jnp.zeros((1, 0), jnp.int32), jnp.zeros((1, 0), bool)
 
     def step(self, key: jax.Array, state: PlatformState, action: HybridAction):
+        """One macro-action: the original's `step` (its whole sub-step loop); reward f[1],
+        info["substeps"] i32 (how many ran), info["success"] (the goal was reached)."""
         c = self.config
         kind, param = self.clip_action(action)
         kind, param = kind[0], param[0]
         x_start = state.player_pos[0]
-        zero = jnp.zeros((), state.player_pos.dtype)
-        noise, jump_noise = noise_draws(key, c.max_substeps, zero.dtype)
+        noise, jump_noise = noise_draws(key, c.max_substeps, state.player_pos.dtype)
 
-        def cond(carry):
-            i, _, _, terminal, _, running = carry
-            return running & ~terminal & (i < c.max_substeps)
+        def cond(loop: _Loop):
+            return loop.running & ~loop.terminal & (loop.i < c.max_substeps)
 
-        def body(carry):
-            i, s, _, _, _, _ = carry
-            s, reward, terminal, success = substep(c, s, kind, param, x_start, noise[i], jump_noise)
-            i = i + 1
+        def body(loop: _Loop):
+            s, reward, terminal, success = substep(
+                c, loop.state, kind, param, x_start, noise[loop.i], jump_noise
+            )
+            i = loop.i + 1
             # the original's loop: a run lasts run_substeps, a jump until back on a platform
             running = jnp.where(kind == 0, i < c.run_substeps, ~self.on_platform(s))
-            return i, s, reward, terminal, success, running
+            return _Loop(i, s, reward, terminal, success, running)
 
-        init = (jnp.zeros((), jnp.int32), state, zero, jnp.zeros((), bool), jnp.zeros((), bool))
-        n, new, reward, terminated, success, _ = jax.lax.while_loop(
-            cond, body, (*init, jnp.ones((), bool))
-        )
+        false = jnp.zeros((), bool)
+        zero = jnp.zeros((), state.player_pos.dtype)
+        init = _Loop(jnp.zeros((), jnp.int32), state, zero, false, false, ~false)
+        n, new, reward, terminated, success, _ = jax.lax.while_loop(cond, body, init)
         new = new.replace(t=state.t + 1)
         truncated = new.t >= c.max_steps
         info = {

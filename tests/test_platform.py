@@ -150,14 +150,14 @@ def test_open_loop_returns_match_the_original_in_distribution():
 @pytest.mark.parametrize(
     "name, wrong",
     [
-        ("platform/hop300", dict(enemy_noise=0.25)),
-        ("platform/hop300", dict(hop_dev=2.0)),
-        ("platform/run10-leap430", dict(player_noise=1.0)),
+        ("platform/hop300", dict(enemy_noise=1.0)),
+        ("platform/hop300", dict(hop_dev=0.5)),
+        ("platform/run10-leap430", dict(player_noise=0.25)),
         ("platform/run10-leap430", dict(leap_dev=2.0)),
     ],
 )
 def test_the_distribution_test_detects_a_noise_off_by_two(name, wrong):
-    # measured when written: each of these gives p < 1e-13 (the right noise: p = 0.65, 0.31)
+    # measured when written: p < 1e-13 for each (with the right noise p = 0.20 and 0.43)
     kinds, params, most = POLICIES[name]
     ours = open_loop_returns(envs_jax.make("platform", **wrong), kinds, params, most)
     recorded = json.loads((FIXTURES / "returns-101.json").read_text())[name]
@@ -198,6 +198,7 @@ def test_extreme_actions_keep_the_state_finite_and_in_the_field():
             fresh = (s2.t == 0) & jnp.all(s2.player_pos == jnp.asarray([0.0, c.platform_height]))
             return s2, dict(
                 finite=finite,
+                obs_in_range=jnp.all(jnp.abs(obs) <= 1) & jnp.all(jnp.abs(info["final_obs"]) <= 1),
                 pos=s2.player_pos,
                 vel=s2.player_vel,
                 enemy_x=s2.enemy_pos[:, 0],
@@ -212,7 +213,7 @@ def test_extreme_actions_keep_the_state_finite_and_in_the_field():
         return jax.lax.scan(body, s, jax.random.split(key, steps))[1]
 
     out = jax.device_get(jax.jit(jax.vmap(run))(jax.random.split(KEY, batch)))
-    assert out["finite"].all()
+    assert out["finite"].all() and out["obs_in_range"].all()  # every feature lies in [0, 1]
     x, y = out["pos"][..., 0], out["pos"][..., 1]
     assert (x >= 0).all() and (x <= c.total_width).all(), (x.min(), x.max())
     # below the tops by at most one sub-step's fall; above by at most the higher jump's apex
