@@ -20,6 +20,7 @@ _REGISTRY = {
     "spread": ("envs_jax.spread", "Spread", "SpreadConfig"),
     "engagement": ("envs_jax.engagement", "Engagement", "EngagementConfig"),
     "probe": ("envs_jax.probe", "Probe", "ProbeConfig"),
+    "goal": ("envs_jax.goal", "Goal", "GoalConfig"),
 }
 
 
