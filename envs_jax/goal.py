@@ -30,9 +30,10 @@ QUIRKS KEPT (defaults = the original): kick-to passes only x on, so it kicks tow
 (`kick_to_uses_y=True` kicks towards (x, y)); the keeper–line clip's upper bound is the whole goal
 width 14.02; direction noise is proportional to the angle's value; goal_distance behind the goal
 line below the mouth is 7.01 − y; a ball that jumps the net in one sub-step scores 0, not 50.
-DEPARTURES: the sub-step bound; a time > max_steps (stepping past the end without a reset) still
-ends the episode; the keeper→ball vector of coincident positions is 0 (the original divides by
-0). docs/goal.md has the details.
+DEPARTURES: the sub-step bound; in float32 the ball starts ~2e-5 m (not 1e-12) inside the kick
+reach, else 22 % of resets start out of reach; a time > max_steps (stepping past the end without
+a reset) still ends the episode; the keeper→ball vector of coincident positions is 0 (the
+original divides by 0). docs/goal.md has the details.
 """
 
 from __future__ import annotations

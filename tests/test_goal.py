@@ -423,3 +423,12 @@ def test_substep_bound_stops_a_macro_action():
     _, after, reward, done, info = step(jax.random.PRNGKey(1), state, action(env, 1, [0.0]))
     assert int(info["substeps"]) == 3 and not done and float(reward[0]) == 0.0
     assert int(after.time) == 1  # the episode goes on with the next action
+
+
+def test_every_float32_reset_starts_with_the_ball_in_reach():
+    # the original's ε = 1e-12 vanishes in float32: 22 % of those resets started out of reach
+    env = envs_jax.make("goal")
+    start = jax.jit(jax.vmap(env.start_state))(jnp.linspace(-15, 15, 10_001, dtype=jnp.float32))
+    gap = np.linalg.norm(np.asarray(start.ball_pos) - np.asarray(start.player_pos), axis=-1)
+    assert start.ball_pos.dtype == jnp.float32 and (gap <= env.config.kickable).all()
+    assert (gap > env.config.kickable - 1e-4).all()

@@ -19,6 +19,7 @@ from PIL import Image
 from envs_jax import render
 from envs_jax.engagement import EngagementConfig
 from envs_jax.fire import HIT, NO_FIRE
+from envs_jax.goal import GoalConfig
 from envs_jax.spread import SpreadConfig
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
@@ -260,6 +261,43 @@ def fire_rays(canvas):
         if isinstance(c, LineCollection) and np.allclose(c.get_colors()[0][:3], RED)
     ]
     return [s for c in red for s in c.get_segments()]
+
+
+def goal_episode(**overrides):
+    states = {
+        "player_pos": np.array([[0.0, -3.0], [6.0, 6.0]]),
+        "player_orientation": np.array([0.0, np.pi / 2]),
+        "keeper_pos": np.array([[15.0, 0.0], [14.0, 2.0]]),
+        "keeper_orientation": np.array([np.pi, np.pi]),
+        "ball_pos": np.array([[1.6, -3.0], [7.0, 7.0]]),
+    }
+    return render.Episode(
+        env="goal",
+        config=GoalConfig(**overrides),
+        states=states,
+        neighbors=np.zeros((2, 1, 0), int),
+        neighbor_mask=np.zeros((2, 1, 0), bool),
+        reward=np.array([0.0]),
+        steps={"kind": np.array([[0]]), "param": np.array([[[8.0, -5.0, 0.0, 0.0]]])},
+    )
+
+
+@pytest.mark.parametrize("uses_y", [False, True])
+def test_goal_drawing_to_scale_with_the_action_target(uses_y):
+    ep = goal_episode(kick_to_uses_y=uses_y)
+    canvas = render.canvas(ep)
+    render.draw(canvas, ep, 0)
+    radii = sorted(p.get_radius() for p in canvas.map.patches if isinstance(p, Circle))
+    assert radii == [0.4, 0.9, 0.9, 1.6, 2.0]  # ball, keeper, player, kick reach, catch radius
+    crosses = [ln for ln in canvas.map.lines if ln.get_marker() == "x"]
+    target = [8.0, -5.0] if uses_y else [8.0, 8.0]  # the original kicks towards (x, x)
+    assert len(crosses) == 1 and np.allclose(np.ravel(crosses[0].get_xydata()), target)
+    side = " ".join(t.get_text() for t in canvas.side.texts)
+    assert "kick-to x 8.00, y -5.00" in side
+    assert ("only x" in side) != uses_y
+    assert "action 0/1" in canvas.fig.get_suptitle()
+    render.draw(canvas, ep, 1)  # the final state: no action, no target
+    assert not [ln for ln in canvas.map.lines if ln.get_marker() == "x"]
 
 
 def test_frame_indices_always_end_on_the_final_state():

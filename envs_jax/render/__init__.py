@@ -18,6 +18,7 @@ from pathlib import Path
 
 from envs_jax.render.common import RED, Canvas, Episode, frame_indices, graph_edges
 from envs_jax.render.engagement import draw_engagement
+from envs_jax.render.goal import draw_goal
 from envs_jax.render.spread import draw_spread
 
 __all__ = [
@@ -27,6 +28,7 @@ __all__ = [
     "canvas",
     "draw",
     "draw_engagement",
+    "draw_goal",
     "draw_spread",
     "frame_indices",
     "graph_edges",
@@ -36,8 +38,8 @@ __all__ = [
 
 
 # FIGURES, GIF, PNG
-DRAW = {"spread": draw_spread, "engagement": draw_engagement}
-FIGSIZE = {"spread": (8.0, 5.6), "engagement": (10.0, 6.8)}  # inches: map + side panel
+DRAW = {"spread": draw_spread, "engagement": draw_engagement, "goal": draw_goal}
+FIGSIZE = {"spread": (8.0, 5.6), "engagement": (10.0, 6.8), "goal": (8.4, 6.4)}  # map + panel
 
 
 def canvas(episode: Episode) -> Canvas:
