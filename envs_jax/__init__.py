@@ -21,6 +21,7 @@ _REGISTRY = {
     "engagement": ("envs_jax.engagement", "Engagement", "EngagementConfig"),
     "probe": ("envs_jax.probe", "Probe", "ProbeConfig"),
     "platform": ("envs_jax.platform", "Platform", "PlatformConfig"),
+    "goal": ("envs_jax.goal", "Goal", "GoalConfig"),
 }
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from envs_jax.render.common import RED, Canvas, Episode, frame_indices, graph_edges
 from envs_jax.render.engagement import draw_engagement
+from envs_jax.render.goal import draw_goal
 from envs_jax.render.platform import draw_platform
 from envs_jax.render.spread import draw_spread
 
@@ -30,6 +31,7 @@ __all__ = [
     "draw",
     "draw_engagement",
     "draw_platform",
+    "draw_goal",
     "draw_spread",
     "frame_indices",
     "graph_edges",
@@ -39,9 +41,18 @@ __all__ = [
 
 
 # FIGURES, GIF, PNG
-DRAW = {"spread": draw_spread, "engagement": draw_engagement, "platform": draw_platform}
-# inches: map + side panel
-FIGSIZE = {"spread": (8.0, 5.6), "engagement": (10.0, 6.8), "platform": (12.0, 2.9)}
+DRAW = {
+    "spread": draw_spread,
+    "engagement": draw_engagement,
+    "platform": draw_platform,
+    "goal": draw_goal,
+}
+FIGSIZE = {  # inches: map + side panel
+    "spread": (8.0, 5.6),
+    "engagement": (10.0, 6.8),
+    "platform": (12.0, 2.9),
+    "goal": (8.4, 6.4),
+}
 
 
 def canvas(episode: Episode) -> Canvas:
