@@ -19,7 +19,9 @@ the episode with +50, a catch (keeper within 2 m) or the ball leaving the field 
 −goal_distance (the ball's distance to the goal mouth).
 
 TIME LIMIT: the state's `time` counts actions; the action that makes time == max_steps (100) runs
-no simulation and ends the episode with −goal_distance (truncated, not terminated; substeps 0).
+no simulation and ends the episode with −goal_distance (substeps 0). It is reported as
+`terminated`, not `truncated`: the original's own rule ends the episode there with its own
+penalty and a terminal flag, which Bester et al.'s agents do not bootstrap through.
 
 OBSERVATION (f[1, 17], the env dtype): what Bester et al.'s agents see — the original's 14 values
 (`raw_observation`: player pos, vel, orientation; keeper pos, vel, orientation; ball pos, vel),
@@ -108,7 +110,7 @@ class Goal(Environment):
         return np.ones(self.num_kinds, bool)
 
     @property
-    def obs_low(self) -> np.ndarray:
+    def feature_low(self) -> np.ndarray:
         """f[17]: the low of MP-DQN's scaling (the original's observation_space + its wrapper)."""
         c = self.config
         w, g = c.pitch_width / 2, c.goal_width / 2
@@ -117,7 +119,7 @@ class Goal(Environment):
         )
 
     @property
-    def obs_high(self) -> np.ndarray:
+    def feature_high(self) -> np.ndarray:
         c = self.config
         h, w = c.half_length, c.pitch_width / 2
         return np.array(
@@ -175,21 +177,21 @@ class Goal(Environment):
         kind, param = kind[0], param[0]
         target = self.target(kind, param)
         time = state.time + 1
-        truncated = time >= c.max_steps  # the original checks == after incrementing
-        loop = self._macro(key, state, target, kind == KICK_TO, ~truncated)
-        reward = jnp.where(truncated, -goal_distance(c, state.ball_pos), loop.reward)
+        timeout = time >= c.max_steps  # the original checks == after incrementing
+        loop = self._macro(key, state, target, kind == KICK_TO, ~timeout)
+        reward = jnp.where(timeout, -goal_distance(c, state.ball_pos), loop.reward)
         new = loop.state.replace(time=time)
-        terminated = loop.end & ~truncated
+        terminated = loop.end | timeout  # the time limit is the original's terminal rule
         info = {
             "terminated": terminated,
-            "truncated": truncated,
+            "truncated": jnp.zeros((), bool),
             "neighbors": jnp.zeros((1, 0), jnp.int32),
             "neighbor_mask": jnp.zeros((1, 0), bool),
             "substeps": loop.substeps,
-            "success": loop.scored & ~truncated,  # a goal: the step's reward is goal_reward
+            "success": loop.scored & ~timeout,  # a goal: the step's reward is goal_reward
         }
         obs = self.observe(new)
-        return obs, new, reward[None].astype(obs.dtype), terminated | truncated, info
+        return obs, new, reward[None].astype(obs.dtype), terminated, info
 
     def _macro(self, key, state: GoalState, target, kick_to, run) -> _Loop:
         """The original's `while run:` loop over sub-steps, bounded by max_substeps."""
@@ -242,11 +244,11 @@ class Goal(Environment):
         )
 
     def observe(self, state: GoalState) -> jax.Array:
-        """f[1, 17]: `features` scaled to [−1, 1] on [obs_low, obs_high] (may leave it, as in
-        the original: orientations are not wrapped, the last ball is outside the field)."""
+        """f[1, 17]: `features` scaled to [−1, 1] on [feature_low, feature_high] (may leave it,
+        as in the original: orientations are not wrapped, the last ball is outside the field)."""
         f = self.features(state)
-        low = jnp.asarray(self.obs_low, f.dtype)
-        high = jnp.asarray(self.obs_high, f.dtype)
+        low = jnp.asarray(self.feature_low, f.dtype)
+        high = jnp.asarray(self.feature_high, f.dtype)
         return (2.0 * (f - low) / (high - low) - 1.0)[None]
 
 

@@ -267,8 +267,8 @@ def test_contract_attributes_and_empty_graph():
         0.05,
         1000,
     )
-    np.testing.assert_allclose(env.obs_low, LOW)
-    np.testing.assert_allclose(env.obs_high, HIGH)
+    np.testing.assert_allclose(env.feature_low, LOW)
+    np.testing.assert_allclose(env.feature_high, HIGH)
     assert "goal" in envs_jax.names()
     obs, state = env.reset(jax.random.PRNGKey(0))
     assert obs.shape == (1, 17) and obs.dtype == jnp.float32
@@ -313,7 +313,8 @@ def test_time_limit_ends_the_episode_unplayed(x64):
     env, step = compiled()
     state = env.start_state(3.0).replace(time=jnp.asarray(99, jnp.int32))
     obs, after, reward, done, info = step(jax.random.PRNGKey(0), state, action(env, 2, [3.0]))
-    assert bool(done) and bool(info["truncated"]) and not info["terminated"]
+    # the original's terminal rule (its flag and penalty), not a truncation to bootstrap through
+    assert bool(done) and bool(info["terminated"]) and not info["truncated"]
     assert int(info["substeps"]) == 0 and int(after.time) == 100 and not info["success"]
     np.testing.assert_array_equal(after.ball_pos, state.ball_pos)  # no simulation
     np.testing.assert_allclose(reward, [-(20 - float(state.ball_pos[0]))], rtol=1e-12)
