@@ -4,10 +4,14 @@
   actor x(o, C; θ) for every kind's parameter, critic Q(o, x; ω) for every kind.
 - `DQNAgent`: parameter-shared DQN over each kind × `dqn_bins` parameter values.
 - `ScriptedAgent`: the classical Olfati–Saber controller of the engagement env (no learning).
+- `agents_bester.BesterAgent`: Bester et al. 2019's P-DQN and MP-DQN (their recipe, not ours).
 
 Every agent has init(key) -> state, act(state, obs, neighbors, mask, env_state, key, epsilon,
 greedy) -> (HybridAction, action id i32[N]) and update(state, batch, key) -> (state, losses),
-with the same three loss keys (NaN where an algorithm has no such loss).
+with the same three loss keys (NaN where an algorithm has no such loss). An agent whose
+exploration has state (Bester's OU noise) also has explore(state, obs, neighbors, mask, env_state,
+key, epsilon) -> (HybridAction, action id, state), which the trainer calls instead of a
+non-greedy act and carries through the episode.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import optax
 from flax import struct
 
 from envs_jax import HybridAction
-from pdgn_jax.config import TrainConfig
+from pdgn_jax.config import BESTER_ALGOS, TrainConfig
 from pdgn_jax.losses import actor_objective, critic_loss, td_target, trr_loss
 from pdgn_jax.networks import Actor, Critic, QNetwork, neighbourhood, policy
 from pdgn_jax.replay import Transition
@@ -356,5 +360,8 @@ class RandomAgent:
 
 
 def make_agent(config: TrainConfig, env):
+    from pdgn_jax.agents_bester import BesterAgent  # it builds on this module's parts
+
     agents = {"dqn": DQNAgent, "os-scripted": ScriptedAgent, "random": RandomAgent}
+    agents.update(dict.fromkeys(BESTER_ALGOS, BesterAgent))
     return agents.get(config.algo, ParamAgent)(config, env)

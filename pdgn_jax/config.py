@@ -15,7 +15,11 @@ from typing import Any
 
 from envs_jax.core import ConfigError, apply_overrides
 
-ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted", "random")
+ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted", "random", "bester-pdqn", "bester-mpdqn")
+# Bester, James & Konidaris 2019's P-DQN and MP-DQN (agents_bester.py; docs/design.md): their
+# deterministic parameter network, inverting gradients and exploration, not the P-DGN paper's
+# Gaussian-head P-DQN baseline (`pdqn`)
+BESTER_ALGOS = ("bester-pdqn", "bester-mpdqn")
 FIXED_POLICIES = ("os-scripted", "random")  # evaluated, never trained
 # Algorithms that exist for one env only: checked in validate, so `train` refuses them before it
 # writes a run directory (the Olfati–Saber controller steers the engagement env's UAVs).
@@ -32,9 +36,16 @@ class TrainConfig:
     # schedule (Table 4: episode_max, warm-up from §4.2, epoch, S, BUFFER_SIZE)
     episodes: int = 5000
     warmup_episodes: int = 800  # collect only, no updates
-    epoch: int = 5  # gradient steps after every episode past warm-up
+    epoch: int = 5  # gradient steps after every episode past warm-up ("episode" schedule)
     batch_size: int = 512  # S, transitions (each holds all N agents)
     buffer_size: int = 100_000  # transitions per seed
+    # When the gradient steps happen. "episode" (Algorithm 1): collect a whole max_steps episode,
+    # then `epoch` steps. "step" (Bester et al.): one gradient step after every env step once the
+    # replay holds max(warmup_transitions, batch_size) transitions (and past warmup_episodes),
+    # the episode ending at its true end (a while loop, not a max_steps scan).
+    update_schedule: str = "episode"
+    warmup_transitions: int = 0  # "step": their initial_memory_threshold
+    reward_scale: float = 1.0  # multiplies the rewards stored in the replay, not the logged ones
 
     # optimisation (Adam; two-timescale Robbins–Monro step sizes, §3.4.4)
     lr_critic: float = 1e-2  # α_critic
@@ -45,7 +56,8 @@ class TrainConfig:
     lr_actor_power: float = 1.0  # α_a(k) = α_a / (1 + k/κ)^1.0, so α_a/α_c → 0
     max_grad_norm: float = 10.0  # global-norm clipping; 0 disables (paper silent)
     gamma: float = 0.9
-    tau: float = 0.01  # soft target update after every gradient step
+    tau: float = 0.01  # soft target update after every gradient step (Bester: the Q-network's)
+    tau_actor: float = 0.001  # Bester's agents only: the parameter network's τ (tau_actor_param)
 
     # exploration (linear ε per episode, counted from episode 0)
     eps_start: float = 1.0
@@ -69,9 +81,21 @@ class TrainConfig:
     multipass: bool = False  # MP-DQN critic (one masked pass per kind)
     dqn_bins: int = 5  # DQN: parameter values per kind that has a parameter
 
+    # Bester et al.'s agents (bester-pdqn, bester-mpdqn) only; their Q-network is critic_hidden
+    # wide, their parameter network policy_hidden, lr_critic / lr_actor their step sizes.
+    # The frozen pass-through layer x += W·s + b, in the parameter network's [−1, 1] units:
+    param_init: tuple[float, ...] = ()  # b, one number per parameter column (P); () = zeros
+    param_init_weights: tuple[tuple[float, ...], ...] = ()  # W f[P][obs_dim]; () = zeros
+    param_out_init_std: float = 1e-4  # output-layer kernel ~ N(0, std²); 0 = zeros, as theirs
+    q_out_init_std: float = 0.0  # Q output-layer kernel ~ N(0, std²); 0 = PyTorch's default
+    ou_noise: bool = True  # OU noise on the chosen kind's parameters; ε events keep them
+    ou_theta: float = 0.15  # OU mean reversion (μ = 0), per step, never reset (as theirs)
+    ou_sigma: float = 1e-4  # OU step noise, in [−1, 1] parameter units
+
     # evaluation, chunks, checkpoints
     eval_every: int = 20  # episodes between greedy evaluations
     eval_episodes: int = 10  # greedy episodes averaged per evaluation
+    final_eval_episodes: int = 0  # greedy episodes of the last episode's evaluation; 0 = same
     chunk_episodes: int = 20  # episodes per compiled call (Python logs in between)
     # How the seeds' gradient steps share one program. "map": each seed's updates in turn
     # (lax.map; collection and evaluation stay vmapped), so XLA:CPU sees one seed's 2-D matmuls;
@@ -85,11 +109,15 @@ class TrainConfig:
     def validate(self) -> None:
         """Refuse settings that make no sense, with a one-line ConfigError naming the field.
 
-        Rules: every float finite; lr_critic, lr_actor, lr_kappa > 0; lr_*_power,
-        max_grad_norm (0 disables), trr_lambda, eps_decay >= 0; eps_start, eps_end in [0, 1];
-        0 < gamma < 1; 0 < tau <= 1; log_std_min < log_std_max; counts and widths >= 1
-        (warmup_episodes, n_conv >= 0; dqn_bins >= 2; conv_hidden divisible by n_heads); an
-        algorithm bound to one env (ALGO_ENVS) only on that env.
+        Rules: every float finite; lr_critic, lr_actor, lr_kappa, reward_scale > 0; lr_*_power,
+        max_grad_norm (0 disables), trr_lambda, eps_decay, param_out_init_std, q_out_init_std,
+        ou_theta, ou_sigma >= 0; eps_start, eps_end in [0, 1]; 0 < gamma < 1; 0 < tau,
+        tau_actor <= 1; log_std_min < log_std_max; counts and widths >= 1 (warmup_episodes,
+        warmup_transitions, final_eval_episodes, n_conv >= 0; dqn_bins >= 2; conv_hidden divisible
+        by n_heads); warmup_transitions <= buffer_size (else no update ever starts);
+        param_init_weights rows of one length; bester-pdqn not multipass (that is bester-mpdqn);
+        an algorithm bound to one env (ALGO_ENVS) only on that env. Shapes that need the env
+        (param_init: P numbers, param_init_weights: P × obs_dim) are checked by the agent.
         """
         if self.algo not in ALGOS:
             raise ConfigError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
@@ -101,6 +129,7 @@ class TrainConfig:
             "trr_target": ("online", "target"),
             "trr_direction": ("forward", "reverse"),
             "seed_axis": ("vmap", "map"),
+            "update_schedule": ("episode", "step"),
         }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
@@ -120,6 +149,14 @@ class TrainConfig:
                 raise ConfigError(f"{name}={getattr(self, name)}: every layer width must be >= 1")
         bounds = {  # name: (lowest, highest, lowest allowed itself)
             "warmup_episodes": (0, math.inf, True),
+            "warmup_transitions": (0, math.inf, True),
+            "final_eval_episodes": (0, math.inf, True),
+            "reward_scale": (0.0, math.inf, False),  # 0 would erase the learning signal
+            "param_out_init_std": (0.0, math.inf, True),
+            "q_out_init_std": (0.0, math.inf, True),
+            "ou_theta": (0.0, math.inf, True),
+            "ou_sigma": (0.0, math.inf, True),
+            "tau_actor": (0.0, 1.0, False),
             "n_conv": (0, math.inf, True),
             "dqn_bins": (2, math.inf, True),
             "lr_critic": (0.0, math.inf, False),  # a step size of 0 never learns
@@ -144,6 +181,15 @@ class TrainConfig:
                 )
         if not 0.0 < self.gamma < 1.0:  # discounted returns must be bounded
             raise ConfigError(f"gamma={self.gamma}: need 0 < gamma < 1")
+        if self.warmup_transitions > self.buffer_size:
+            raise ConfigError(
+                f"warmup_transitions={self.warmup_transitions} exceeds buffer_size="
+                f"{self.buffer_size}: the replay never holds that many, no update would start"
+            )
+        if len({len(row) for row in self.param_init_weights}) > 1:
+            raise ConfigError("param_init_weights: every row must have the same length (obs_dim)")
+        if self.algo == "bester-pdqn" and self.multipass:
+            raise ConfigError("bester-pdqn is single-pass; the multi-pass agent is bester-mpdqn")
         if self.conv_hidden % self.n_heads:
             raise ConfigError(f"conv_hidden={self.conv_hidden} must divide by n_heads")
         if self.log_std_min >= self.log_std_max:
@@ -154,13 +200,18 @@ class TrainConfig:
     # derived (per algorithm) settings
     @property
     def relation_kernels(self) -> int:
-        """Relation kernels in the actor: P-DQN's actor has none."""
-        return 0 if self.algo == "pdqn" else self.n_conv
+        """Relation kernels in the actor: P-DQN's actor has none (nor has Bester et al.'s)."""
+        return 0 if self.algo in ("pdqn", *BESTER_ALGOS) else self.n_conv
 
     @property
     def trr_weight(self) -> float:
         """λ of Eq. 4: P-DGN-R is P-DGN with λ = 0; P-DQN has no attention to regularise."""
         return self.trr_lambda if self.algo == "pdgn" else 0.0
+
+    @property
+    def final_evaluations(self) -> int:
+        """Greedy episodes of the evaluation after the last episode (Bester et al.: 1000)."""
+        return self.final_eval_episodes or self.eval_episodes
 
     @property
     def learns(self) -> bool:

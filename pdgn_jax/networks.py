@@ -10,7 +10,7 @@ use Kaiming (He) normal initialisation and zero biases, as in the paper ("Kaimin
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import distrax
 import flax.linen as nn
@@ -29,22 +29,26 @@ class Dense(nn.Dense):
         return y.reshape(*x.shape[:-1], self.features)
 
 
-def dense(features: int, name: str | None = None) -> nn.Dense:
-    return Dense(features, kernel_init=kaiming, bias_init=nn.initializers.zeros, name=name)
+def dense(features: int, name: str | None = None, kernel_init=kaiming) -> nn.Dense:
+    return Dense(features, kernel_init=kernel_init, bias_init=nn.initializers.zeros, name=name)
 
 
 class MLP(nn.Module):
-    """ReLU MLP; the last layer is linear unless `activate_final`."""
+    """ReLU MLP; the last layer is linear unless `activate_final`. Kernels of the hidden layers
+    and of the output layer are drawn by `hidden_init` and `out_init` (both Kaiming by default;
+    Bester et al.'s networks use other draws, agents_bester.py)."""
 
     hidden: Sequence[int]
     out: int
     activate_final: bool = False
+    hidden_init: Callable = kaiming
+    out_init: Callable = kaiming
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for width in self.hidden:
-            x = nn.relu(dense(width)(x))
-        x = dense(self.out)(x)
+            x = nn.relu(dense(width, kernel_init=self.hidden_init)(x))
+        x = dense(self.out, kernel_init=self.out_init)(x)
         return nn.relu(x) if self.activate_final else x
 
 
@@ -161,10 +165,12 @@ class Critic(nn.Module):
     hidden: Sequence[int]
     multipass: bool = False
     param_kind: tuple[int, ...] | None = None
+    hidden_init: Callable = kaiming
+    out_init: Callable = kaiming
 
     @nn.compact
     def __call__(self, obs: jax.Array, x: jax.Array) -> jax.Array:
-        net = MLP(self.hidden, self.num_kinds, name="q")
+        net = MLP(self.hidden, self.num_kinds, False, self.hidden_init, self.out_init, name="q")
         if not self.multipass:
             return net(jnp.concatenate([obs, x], axis=-1))
         columns = self.param_kind if self.param_kind is not None else range(self.num_kinds)

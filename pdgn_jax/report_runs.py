@@ -32,6 +32,9 @@ DISPLAY_NAMES = {
     "dqn": "DQN",
     "os-scripted": "OS-scripted",
     "random": "Random",
+    # last, so the colours and columns of the algorithms above stay as they were
+    "bester-pdqn": "P-DQN (Bester)",
+    "bester-mpdqn": "MP-DQN (Bester)",
 }
 ALGO_ORDER = list(DISPLAY_NAMES)  # the paper's column order; unknown algorithms follow, sorted
 # keys that legitimately differ between two runs of one algorithm that are merged

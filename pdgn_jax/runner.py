@@ -159,7 +159,12 @@ def _first_failure(metrics: dict, first_episode: int, seeds, losses, config: Tra
             live = ((rows + 1) % config.eval_every == 0) | (rows == config.episodes - 1)
         else:
             live = np.ones_like(rows, bool)
-        bad = ~np.isfinite(values) & live[:, None]
+        live = live[:, None]
+        if key.endswith("_loss") and "gradient_steps" in metrics:
+            # an episode without gradient steps has NaN losses by design (the "step" schedule
+            # before its replay holds warmup_transitions)
+            live = live & (np.asarray(metrics["gradient_steps"]) > 0)
+        bad = ~np.isfinite(values) & live
         if bad.any():
             e, s = np.argwhere(bad)[0]
             if first is None or rows[e] < first[0]:

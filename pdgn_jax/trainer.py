@@ -1,8 +1,10 @@
 """The collect → replay → update loop, compiled end to end (Algorithm 1).
 
 One training episode per seed = COLLECT a whole episode with `lax.scan`, ADD it to the seed's ring
-buffer, UPDATE `epoch` times once past warm-up, EVALUATE greedily every `eval_every` episodes. A
-chunk scans many episodes; seeds are a `vmap` axis. The episode counter is shared by all seeds and
+buffer, UPDATE `epoch` times once past warm-up, EVALUATE greedily every `eval_every` episodes
+(update_schedule "episode"); or, with "step" (Bester et al.), one while loop of act, add, update
+per env step until the episode's true end (step_schedule.py). A chunk scans many episodes; seeds
+are a `vmap` axis. The episode counter is shared by all seeds and
 kept outside the vmapped state, so the warm-up and evaluation predicates stay real `lax.cond`s
 instead of becoming selects that run both branches for every seed.
 
@@ -29,8 +31,11 @@ from pdgn_jax.agents import make_agent
 from pdgn_jax.config import TrainConfig, make_env
 from pdgn_jax.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
 from pdgn_jax.schedules import epsilon as epsilon_schedule
+from pdgn_jax.step_schedule import LOSS_KEYS, episode_losses, run_episode
 
-METRIC_KEYS = ("train_reward", "test_reward", "epsilon", "critic_loss", "actor_loss", "trr_loss")
+# The per-episode rows of metrics.jsonl (docs/run-format.md). A chunk's metrics also hold
+# "gradient_steps" (f32: this episode's updates), which the runner reads but does not write.
+METRIC_KEYS = ("train_reward", "test_reward", "test_success", "epsilon", *LOSS_KEYS)
 
 
 @struct.dataclass
@@ -57,10 +62,14 @@ class Trainer:
         # Under the seeds' vmap, "map" runs the updates seed after seed (lax.map in the same
         # program, via sequential_vmap): XLA:CPU runs one seed's 2-D matmuls faster than
         # per-seed batched ones (config.seed_axis).
-        updates = self._scan_updates
+        updates, step_episode = self._scan_updates, self._step_episode
         if config.seed_axis == "map":
             updates = jax.custom_batching.sequential_vmap(updates)
-        self._updates = updates
+            # the "step" schedule's updates sit inside its episode loop: map the whole episode,
+            # so each seed's while loop and update cond are real branches (step_schedule.py)
+            step_episode = jax.custom_batching.sequential_vmap(step_episode)
+        self._updates, self._step_episode_fn = updates, step_episode
+        self.emits_success = "success" in self._info_shape()
 
     # Trainers with equal configs share compiled chunks (jit keys on the static `self`).
     def _key(self):
@@ -73,6 +82,15 @@ class Trainer:
         return isinstance(other, Trainer) and self._key() == other._key()
 
     # SHAPES
+    def _info_shape(self) -> dict:
+        """The keys of the env's step info (traced, not run): `success` is optional (SPEC §3)."""
+
+        def one_step(key):
+            _, state = self.env.reset(key)
+            return self.env.step(key, state, self.env.sample_action(key))[4]
+
+        return jax.eval_shape(one_step, jax.random.PRNGKey(0))
+
     def example_transition(self) -> Transition:
         """The replay stores the env's float dtype: float64 under `jax_enable_x64` (SPEC §3:
         observations and rewards are float64 end to end), never a silent downcast."""
@@ -112,6 +130,22 @@ class Trainer:
         return jax.vmap(self.init_seed)(keys)
 
     # COLLECT
+    def act_exploring(self, agent_state, obs, neighbors, mask, env_state, key, epsilon):
+        """A non-greedy act -> (action, action id, agent state): agents whose exploration has
+        state (Bester's OU noise: `explore`) advance it, the others keep theirs."""
+        if hasattr(self.agent, "explore"):
+            return self.agent.explore(agent_state, obs, neighbors, mask, env_state, key, epsilon)
+        action, action_id = self.agent.act(
+            agent_state, obs, neighbors, mask, env_state, key, epsilon, False
+        )
+        return action, action_id, agent_state
+
+    def stored_reward(self, reward: jax.Array) -> jax.Array:
+        """What the replay learns from: reward × reward_scale (Goal: 1/50); logged rewards are
+        the env's own."""
+        scale = self.config.reward_scale
+        return reward if scale == 1.0 else reward * jnp.asarray(scale, reward.dtype)
+
     def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool, record: bool = False):
         """One episode of `max_steps` steps; o′ is the observation the step returned, before any
         reset. A step is `valid` (a transition to learn from) if it came before a true
@@ -124,17 +158,32 @@ class Trainer:
         env states before and after each step, `alive` (bool[T], the steps before a
         termination), `done` and the env's `info` (leading [T]), for rendering.
         """
+        out = self._rollout(agent_state, key, epsilon, greedy, record)
+        if record:
+            return out["traj"], out["valid"], out["reward"], out["extra"]
+        return out["traj"], out["valid"], out["reward"]
+
+    def _rollout(self, agent_state, key, epsilon, greedy: bool, record: bool = False) -> dict:
+        """`rollout`'s results by name, plus `success` (bool: info["success"] on a step before
+        a termination; None for an env that never sets it) and `agent` (the agent state after
+        the episode: an exploring agent with state carries it through the steps)."""
         env = self.env
+        carries = not greedy and hasattr(self.agent, "explore")
         k_reset, k_steps = jax.random.split(key)
         obs, env_state = env.reset(k_reset)
         neighbors, mask = env.graph(env_state)
 
         def step(carry, k):
-            state, obs, neighbors, mask, alive = carry
+            state, obs, neighbors, mask, alive, agent = carry
             k_act, k_env = jax.random.split(k)
-            action, action_id = self.agent.act(
-                agent_state, obs, neighbors, mask, state, k_act, epsilon, greedy
-            )
+            if carries:
+                action, action_id, agent = self.act_exploring(
+                    agent, obs, neighbors, mask, state, k_act, epsilon
+                )
+            else:  # no agent in the carry (None): the program of the agents without state
+                action, action_id = self.agent.act(
+                    agent_state, obs, neighbors, mask, state, k_act, epsilon, greedy
+                )
             next_obs, env_state, reward, done, info = env.step(k_env, state, action)
             transition = Transition(
                 obs=obs,
@@ -143,7 +192,7 @@ class Trainer:
                 param=action.param,
                 neighbors=neighbors,
                 neighbor_mask=mask,
-                reward=reward,
+                reward=self.stored_reward(reward),
                 next_obs=next_obs,
                 terminal=info["terminated"],
             )
@@ -155,22 +204,62 @@ class Trainer:
                 "done": done,
                 "info": info,
             }
-            carry = (env_state, next_obs, info["neighbors"], info["neighbor_mask"], alive & ~done)
-            return carry, (transition, valid, alive, extra if record else None)
+            success = info["success"] & alive if self.emits_success else None
+            carry = (
+                env_state,
+                next_obs,
+                info["neighbors"],
+                info["neighbor_mask"],
+                alive & ~done,
+                agent,
+            )
+            paid = reward if self.config.reward_scale != 1.0 else None  # else traj.reward is it
+            return carry, (transition, valid, alive, extra if record else None, paid, success)
 
-        init = (env_state, obs, neighbors, mask, jnp.ones((), bool))
+        init = (
+            env_state,
+            obs,
+            neighbors,
+            mask,
+            jnp.ones((), bool),
+            agent_state if carries else None,
+        )
         keys = jax.random.split(k_steps, env.max_steps)
-        _, (traj, valid, alive, extra) = jax.lax.scan(step, init, keys)
-        returns = jnp.sum(traj.reward * alive[:, None], axis=0)
-        if record:
-            return traj, valid, jnp.mean(returns), extra
-        return traj, valid, jnp.mean(returns)
+        end, (traj, valid, alive, extra, paid, success) = jax.lax.scan(step, init, keys)
+        # the env's rewards, not the stored (scaled) ones
+        reward = traj.reward if paid is None else paid
+        returns = jnp.sum(reward * alive[:, None], axis=0)
+        return {
+            "traj": traj,
+            "valid": valid,
+            "reward": jnp.mean(returns),
+            "extra": extra,
+            "success": None if success is None else jnp.any(success),
+            "agent": end[-1] if carries else agent_state,
+        }
 
-    def evaluate(self, agent_state, key: jax.Array) -> jax.Array:
-        """The paper's "test" reward: mean over `eval_episodes` greedy episodes (no ε)."""
-        keys = jax.random.split(key, self.config.eval_episodes)
-        rewards = jax.vmap(lambda k: self.rollout(agent_state, k, 0.0, True)[2])(keys)
-        return jnp.mean(rewards)
+    def evaluate(self, agent_state, key: jax.Array, episodes: int | None = None):
+        """The paper's "test" reward: mean over `eval_episodes` (or `episodes`) greedy episodes
+        (no ε, no noise) -> (test reward, test success: the fraction of those episodes with an
+        `info["success"]`, NaN for an env that never sets it). The "step" schedule's
+        evaluation episodes end at their true end too (while loops)."""
+        keys = jax.random.split(key, episodes or self.config.eval_episodes)
+        if self.config.update_schedule == "step":
+
+            def one(k):
+                end = run_episode(self, agent_state, k, 0.0, True)
+                return jnp.mean(end.returns), end.success
+
+        else:
+
+            def one(k):
+                out = self._rollout(agent_state, k, 0.0, True)
+                return out["reward"], out["success"]
+
+        rewards, success = jax.vmap(one)(keys)
+        if not self.emits_success:
+            return jnp.mean(rewards), jnp.full((), jnp.nan, jnp.float32)
+        return jnp.mean(rewards), jnp.mean(success.astype(jnp.float32))
 
     # UPDATE
     def learn(self, agent_state, buffer: ReplayBuffer, key: jax.Array):
@@ -189,34 +278,62 @@ class Trainer:
 
         return jax.lax.scan(one, agent_state, (batches, keys))
 
+    def _step_episode(self, agent_state, buffer, key, epsilon, learn):
+        """One "step"-schedule training episode of one seed -> (agent, buffer, train reward,
+        mean losses, gradient steps); mapped seed by seed under seed_axis="map"."""
+        end = run_episode(self, agent_state, key, epsilon, False, buffer, learn)
+        return end.agent, end.buffer, jnp.mean(end.returns), episode_losses(end), end.updates
+
+    def _evaluation(self, agent, key, episode):
+        """(test reward, test success) f32; the last episode's evaluation runs
+        `final_eval_episodes` episodes (a second static shape, chosen by the shared counter)."""
+        c = self.config
+
+        def run(episodes):
+            return lambda: tuple(x.astype(jnp.float32) for x in self.evaluate(agent, key, episodes))
+
+        if c.final_evaluations == c.eval_episodes:
+            return run(c.eval_episodes)()
+        return jax.lax.cond(
+            episode == c.episodes - 1, run(c.final_evaluations), run(c.eval_episodes)
+        )
+
     def episode(self, seed: SeedState, episode: jax.Array):
         """One training episode of one seed; `episode` must be shared (unbatched) across seeds."""
         c = self.config
         key, k_collect, k_learn, k_eval = jax.random.split(seed.key, 4)
         eps = epsilon_schedule(c, episode)
         nan = jnp.full((), jnp.nan, jnp.float32)  # metrics are logged as float32, even under x64
-        nan_losses = {k: nan for k in METRIC_KEYS[3:]}
-        if c.learns:  # COLLECT, then UPDATE past warm-up
-            traj, valid, train_reward = self.rollout(seed.agent, k_collect, eps, False)
-            buffer = add(seed.buffer, traj, valid)
-            agent, losses = jax.lax.cond(
-                episode >= c.warmup_episodes,
-                lambda: self.learn(seed.agent, buffer, k_learn),
-                lambda: (seed.agent, nan_losses),
+        nan_losses = {k: nan for k in LOSS_KEYS}
+        past_warmup = episode >= c.warmup_episodes
+        if c.learns and c.update_schedule == "step":  # COLLECT and UPDATE step by step
+            agent, buffer, train_reward, losses, steps = self._step_episode_fn(
+                seed.agent, seed.buffer, k_collect, eps, past_warmup
             )
+        elif c.learns:  # COLLECT, then UPDATE past warm-up
+            out = self._rollout(seed.agent, k_collect, eps, False)
+            train_reward, collected = out["reward"], out["agent"]
+            buffer = add(seed.buffer, out["traj"], out["valid"])
+            agent, losses = jax.lax.cond(
+                past_warmup,
+                lambda: self.learn(collected, buffer, k_learn),
+                lambda: (collected, nan_losses),
+            )
+            steps = jnp.where(past_warmup, c.epoch, 0)
         else:  # a fixed controller has nothing to learn: only its evaluations are run
             buffer, agent, losses, train_reward = seed.buffer, seed.agent, nan_losses, nan
+            steps = jnp.zeros((), jnp.int32)
         is_eval = ((episode + 1) % c.eval_every == 0) | (episode == c.episodes - 1)
-        test_reward = jax.lax.cond(
-            is_eval,
-            lambda: self.evaluate(agent, k_eval).astype(jnp.float32),
-            lambda: nan,
+        test_reward, test_success = jax.lax.cond(
+            is_eval, lambda: self._evaluation(agent, k_eval, episode), lambda: (nan, nan)
         )
         metrics = {
             "train_reward": train_reward.astype(jnp.float32),
-            "test_reward": test_reward.astype(jnp.float32),
+            "test_reward": test_reward,
+            "test_success": test_success,
             "epsilon": eps,
             **losses,
+            "gradient_steps": steps.astype(jnp.float32),
         }
         return SeedState(agent=agent, buffer=buffer, key=key), metrics
 

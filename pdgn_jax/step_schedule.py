@@ -1,0 +1,143 @@
+"""The "step" update schedule (Bester et al. 2019): one gradient step after every env step once
+the replay holds max(warmup_transitions, batch_size) transitions, and an episode that ends at its
+true end.
+
+Platform's and Goal's episodes are a few macro-steps long but may last max_steps = 100–200: a
+fixed max_steps scan with an update inside every step would spend ~20× the compute on steps
+that never happen. So the episode is a `lax.while_loop` over steps until `done` (bounded by
+max_steps): act, env step, add the one transition to the replay, update if past the threshold.
+Under the seeds' vmap a per-seed predicate makes the loop run until every seed is done, with
+selects (correct, wasteful); `seed_axis="map"` runs the whole episode seed by seed instead
+(trainer.py), so each seed's loop and update `cond` are real branches.
+
+The same loop, greedy and without a replay, is the evaluation episode of this schedule.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from envs_jax.core import float_dtype
+from pdgn_jax.replay import ReplayBuffer, Transition, add, sample
+
+LOSS_KEYS = ("critic_loss", "actor_loss", "trr_loss")
+
+
+@struct.dataclass
+class LoopState:
+    """What one step of the episode loop carries (one seed)."""
+
+    t: jax.Array  # i32, steps taken
+    done: jax.Array  # bool, the env said the episode ended (termination or its time limit)
+    env_state: Any
+    obs: jax.Array  # f[N, obs_dim]
+    neighbors: jax.Array  # i32[N, Kn], the graph of obs
+    mask: jax.Array  # bool[N, Kn]
+    agent: Any  # params, optimiser states, OU noise: updated inside the episode
+    buffer: ReplayBuffer | None  # None: an evaluation episode stores nothing
+    key: jax.Array
+    returns: jax.Array  # f[N], undiscounted rewards so far (as the env paid them, unscaled)
+    success: jax.Array  # bool, info["success"] was set on some step
+    loss_sums: dict  # f32 per loss key, summed over this episode's gradient steps
+    updates: jax.Array  # i32, gradient steps in this episode
+
+
+def run_episode(trainer, agent, key, epsilon, greedy: bool, buffer=None, learn=None) -> LoopState:
+    """One episode of one seed from env.reset to its true end (at most max_steps steps).
+
+    greedy: the evaluation policy (no ε, no noise). With a `buffer`, every valid transition is
+    added (reward × reward_scale, as theirs scales what it learns from) and, where `learn` (a
+    shared bool: past warmup_episodes) holds and the replay is full enough, one gradient step
+    follows on a uniform batch; an engagement rally step (`info["rally"]`: the action had no
+    effect) is neither stored nor learned from, as in the episode schedule.
+    """
+    env, c, agent_impl = trainer.env, trainer.config, trainer.agent
+    threshold = max(c.warmup_transitions, c.batch_size)  # theirs: _step >= both
+    k_reset, k_loop = jax.random.split(key)
+    obs, env_state = env.reset(k_reset)
+    neighbors, mask = env.graph(env_state)
+    f32 = jnp.float32
+
+    def body(s: LoopState) -> LoopState:
+        key, k_act, k_env, k_sample, k_update = jax.random.split(s.key, 5)
+        agent = s.agent
+        if greedy:
+            action, action_id = agent_impl.act(
+                agent, s.obs, s.neighbors, s.mask, s.env_state, k_act, 0.0, True
+            )
+        else:
+            action, action_id, agent = trainer.act_exploring(
+                agent, s.obs, s.neighbors, s.mask, s.env_state, k_act, epsilon
+            )
+        next_obs, env_state, reward, done, info = env.step(k_env, s.env_state, action)
+        success = s.success | info.get("success", jnp.zeros((), bool))
+        buffer, loss_sums, updates = s.buffer, s.loss_sums, s.updates
+        if buffer is not None:
+            transition = Transition(
+                obs=s.obs,
+                action=action_id,
+                kind=action.kind,
+                param=action.param,
+                neighbors=s.neighbors,
+                neighbor_mask=s.mask,
+                reward=trainer.stored_reward(reward),
+                next_obs=next_obs,
+                terminal=info["terminated"],
+            )
+            valid = ~info.get("rally", jnp.zeros((), bool))
+            buffer = add(buffer, jax.tree.map(lambda x: x[None], transition), valid[None])
+            ready = learn & valid & (buffer.size >= threshold)
+            agent, losses = jax.lax.cond(
+                ready,
+                lambda: agent_impl.update(agent, sample(buffer, k_sample, c.batch_size), k_update),
+                lambda: (agent, {k: jnp.full((), jnp.nan, f32) for k in LOSS_KEYS}),
+            )
+            loss_sums = {
+                k: jnp.where(ready, loss_sums[k] + losses[k], loss_sums[k]) for k in LOSS_KEYS
+            }
+            updates = updates + ready.astype(jnp.int32)
+        return LoopState(
+            t=s.t + 1,
+            done=done,
+            env_state=env_state,
+            obs=next_obs,
+            neighbors=info["neighbors"],
+            mask=info["neighbor_mask"],
+            agent=agent,
+            buffer=buffer,
+            key=key,
+            returns=s.returns + reward,
+            success=success,
+            loss_sums=loss_sums,
+            updates=updates,
+        )
+
+    init = LoopState(
+        t=jnp.zeros((), jnp.int32),
+        done=jnp.zeros((), bool),
+        env_state=env_state,
+        obs=obs,
+        neighbors=neighbors,
+        mask=mask,
+        agent=agent,
+        buffer=buffer,
+        key=k_loop,
+        returns=jnp.zeros((env.num_agents,), float_dtype()),
+        success=jnp.zeros((), bool),
+        loss_sums={k: jnp.zeros((), f32) for k in LOSS_KEYS},
+        updates=jnp.zeros((), jnp.int32),
+    )
+    return jax.lax.while_loop(lambda s: (s.t < env.max_steps) & ~s.done, body, init)
+
+
+def episode_losses(end: LoopState) -> dict:
+    """Mean over the episode's gradient steps of each loss; NaN where it had none."""
+    n = end.updates.astype(jnp.float32)
+    return {
+        k: jnp.where(end.updates > 0, v / jnp.maximum(n, 1.0), jnp.nan)
+        for k, v in end.loss_sums.items()
+    }
