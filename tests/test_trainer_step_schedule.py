@@ -1,0 +1,155 @@
+"""The trainer's "step" update schedule (one gradient step per env step past the replay threshold,
+episodes that end at their true end), test_success, final_eval_episodes, and the "episode"
+schedule's numbers unchanged by them."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+from bester_helpers import Countdown, bester_config
+
+from pdgn_jax.config import resolve
+from pdgn_jax.trainer import Trainer
+
+KEY = jax.random.PRNGKey(0)
+
+
+def run(config, env, seeds=(0, 1)):
+    trainer = Trainer(config, env)
+    state, metrics = trainer.train_chunk(trainer.init(list(seeds)), config.episodes)
+    return trainer, jax.device_get(state), jax.device_get(metrics)
+
+
+@pytest.fixture(scope="module")
+def mapped():
+    return run(bester_config(reward_scale=0.5), Countdown())
+
+
+def test_one_gradient_step_per_env_step_past_the_threshold_and_none_before(mapped):
+    trainer, state, metrics = mapped
+    lengths = metrics["train_reward"]  # every step pays 1: an episode's reward is its length
+    # episodes end at their true end (L ≤ longest = 4), not after max_steps = 6 steps ...
+    assert set(np.unique(lengths)) <= {1.0, 2.0, 3.0, 4.0} and len(np.unique(lengths)) > 1
+    # ... and each step of theirs, and no other, is one transition in the replay
+    np.testing.assert_array_equal(state.seeds.buffer.size, lengths.sum(axis=0))
+    terminals = state.seeds.buffer.data.terminal.sum(axis=1)
+    np.testing.assert_array_equal(terminals, trainer.config.episodes)
+    # the replay learns from reward × reward_scale; the logged reward is the env's (1 per step)
+    filled = np.arange(state.seeds.buffer.capacity)[None, :] < state.seeds.buffer.size[:, None]
+    np.testing.assert_array_equal(state.seeds.buffer.data.reward[..., 0][filled], 0.5)
+    # the replay holds `collected` after each episode; updates from the threshold-th transition
+    threshold = max(trainer.config.warmup_transitions, trainer.config.batch_size)
+    collected = np.cumsum(lengths, axis=0)
+    before = np.concatenate([np.zeros((1, 2)), collected[:-1]])
+    expected = np.maximum(collected - np.maximum(before, threshold - 1), 0)
+    np.testing.assert_array_equal(metrics["gradient_steps"], expected)
+    np.testing.assert_array_equal(state.seeds.agent.steps, expected.sum(axis=0))
+    assert (expected.sum(axis=0) > 0).all() and (expected[0] == 0).all()
+    # losses: a mean where the episode had gradient steps, NaN (no row value) where none
+    np.testing.assert_array_equal(np.isfinite(metrics["critic_loss"]), expected > 0)
+    np.testing.assert_array_equal(np.isfinite(metrics["actor_loss"]), expected > 0)
+    assert np.isnan(metrics["trr_loss"]).all()
+
+
+def test_the_episode_schedule_stores_scaled_rewards_and_logs_the_envs():
+    trainer = Trainer(bester_config("random", reward_scale=0.02), Countdown())
+    traj, valid, reward = jax.jit(lambda k: trainer.rollout(None, k, 1.0, False))(KEY)
+    np.testing.assert_allclose(traj.reward, 0.02)
+    assert reward == valid.sum() and 1 <= reward <= 4  # L steps of 1 each, the rest masked
+
+
+def test_seed_axis_map_and_vmap_give_the_same_numbers(mapped):
+    _, state, metrics = mapped
+    _, state_v, metrics_v = run(bester_config(seed_axis="vmap"), Countdown())
+    for key in metrics:
+        np.testing.assert_allclose(metrics_v[key], metrics[key], rtol=1e-5, atol=1e-6)
+    for a, b in zip(jax.tree.leaves(state_v.seeds.agent), jax.tree.leaves(state.seeds.agent)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "success, expected",
+    [
+        ("end", 1.0),  # on every episode's terminating step
+        ("after", 0.0),  # flagged after the termination: not part of the episode
+    ],
+)
+def test_success_is_the_fraction_of_greedy_episodes_that_succeed(success, expected):
+    """The "episode" schedule's scan (the "step" schedule's loop: the next test; an env without
+    the key, NaN: the last test)."""
+    config = bester_config("random", update_schedule="episode", episodes=4, chunk_episodes=4)
+    _, _, metrics = run(config, Countdown(success=success), seeds=(0,))
+    assert metrics["test_success"][3] == expected  # the one evaluation: after the last episode
+    assert np.isnan(metrics["test_success"][:3]).all()  # no evaluation there
+
+
+def test_the_last_evaluation_runs_final_eval_episodes():
+    """Success only in 1-step episodes (L = 1, probability 1/4): a mean over 1 episode is 0 or 1,
+    over the final 7 a multiple of 1/7, here strictly between ("step" schedule: while loops)."""
+    config = bester_config("random", episodes=12, chunk_episodes=12, eval_every=1, eval_episodes=1)
+    config = dataclasses.replace(config, final_eval_episodes=7)
+    _, _, metrics = run(config, Countdown(success="short", longest=4), seeds=(3,))
+    success = metrics["test_success"][:, 0]
+    assert set(success[:-1]) <= {0.0, 1.0} and set(success[:-1]) == {0.0, 1.0}
+    assert 0.0 < success[-1] < 1.0
+    np.testing.assert_allclose(success[-1] * 7, np.round(success[-1] * 7), atol=1e-5)
+
+
+# metrics of `resolve("spread", "pdgn", "smoke")`, seeds [0, 1], two chunks of 3 episodes, at
+# commit 906ebd3 (before the step schedule, test_success and reward_scale existed). The same
+# program as tests/test_trainer.py's, so in one pytest run it is compiled once for both.
+BASE_PDGN = {
+    "train_reward": [
+        [-28.625574111938477, -26.088132858276367],
+        [-30.2410831451416, -35.97867965698242],
+        [-24.113887786865234, -24.997312545776367],
+        [-21.2446346282959, -32.12683868408203],
+        [-18.12013053894043, -22.38724136352539],
+        [-24.834867477416992, -32.875450134277344],
+    ],
+    "test_reward": [
+        [np.nan, np.nan],
+        [np.nan, np.nan],
+        [-29.319866180419922, -40.334712982177734],
+        [np.nan, np.nan],
+        [np.nan, np.nan],
+        [-35.55373764038086, -26.719566345214844],
+    ],
+    "critic_loss": [
+        [np.nan, np.nan],
+        [np.nan, np.nan],
+        [0.7945756912231445, 0.9081222414970398],
+        [0.6048149466514587, 0.7652658224105835],
+        [0.45617735385894775, 0.49475663900375366],
+        [0.2634298801422119, 0.4302523136138916],
+    ],
+    "actor_loss": [
+        [np.nan, np.nan],
+        [np.nan, np.nan],
+        [0.8505176305770874, -0.8628749847412109],
+        [0.857930064201355, -0.3305285573005676],
+        [1.308443546295166, 0.5465480089187622],
+        [0.9244018793106079, 1.2854056358337402],
+    ],
+    "trr_loss": [
+        [np.nan, np.nan],
+        [np.nan, np.nan],
+        [5.0323684263275936e-05, 0.00021231181744951755],
+        [0.0003280608798377216, 0.00016262209101114422],
+        [0.0003074817359447479, 0.00013022861094214022],
+        [0.0004006005765404552, 2.929801121354103e-05],
+    ],
+}
+
+
+def test_episode_schedule_numbers_are_bitwise_those_before_the_step_schedule():
+    """Bitwise on the machine and jax/XLA version they were recorded with (x86 CPU, jax 0.10.2)."""
+    trainer = Trainer(resolve("spread", "pdgn", "smoke"))
+    state = trainer.init([0, 1])
+    state, first = trainer.train_chunk(state, 3)
+    _, second = trainer.train_chunk(state, 3)
+    for key, expected in BASE_PDGN.items():
+        got = np.concatenate([np.asarray(first[key]), np.asarray(second[key])])
+        np.testing.assert_array_equal(got, np.asarray(expected, np.float32), err_msg=key)
+    assert np.isnan(np.asarray(second["test_success"])).all()  # spread has no success key
