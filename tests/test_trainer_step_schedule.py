@@ -36,7 +36,7 @@ def test_one_gradient_step_per_env_step_past_the_threshold_and_none_before(mappe
     terminals = state.seeds.buffer.data.terminal.sum(axis=1)
     np.testing.assert_array_equal(terminals, trainer.config.episodes)
     # the replay learns from reward × reward_scale; the logged reward is the env's (1 per step)
-    filled = np.arange(state.seeds.buffer.capacity)[None, :] < state.seeds.buffer.size[:, None]
+    filled = np.arange(trainer.buffer_capacity)[None, :] < state.seeds.buffer.size[:, None]
     np.testing.assert_array_equal(state.seeds.buffer.data.reward[..., 0][filled], 0.5)
     # the replay holds `collected` after each episode; updates from the threshold-th transition
     threshold = max(trainer.config.warmup_transitions, trainer.config.batch_size)
@@ -50,18 +50,23 @@ def test_one_gradient_step_per_env_step_past_the_threshold_and_none_before(mappe
     np.testing.assert_array_equal(np.isfinite(metrics["critic_loss"]), expected > 0)
     np.testing.assert_array_equal(np.isfinite(metrics["actor_loss"]), expected > 0)
     assert np.isnan(metrics["trr_loss"]).all()
+    assert np.all(state.seeds.agent.noise != 0)  # OU noise carried through the loop
 
 
-def test_the_episode_schedule_stores_scaled_rewards_and_logs_the_envs():
-    trainer = Trainer(bester_config("random", reward_scale=0.02), Countdown())
-    traj, valid, reward = jax.jit(lambda k: trainer.rollout(None, k, 1.0, False))(KEY)
-    np.testing.assert_allclose(traj.reward, 0.02)
-    assert reward == valid.sum() and 1 <= reward <= 4  # L steps of 1 each, the rest masked
+def test_the_episode_schedule_stores_scaled_rewards_logs_the_envs_and_carries_the_noise():
+    trainer = Trainer(bester_config("bester-pdqn", reward_scale=0.02), Countdown())
+    agent = trainer.agent.init(KEY)
+    out = jax.jit(lambda a, k: trainer._rollout(a, k, 1.0, False))(agent, KEY)
+    np.testing.assert_allclose(out["traj"].reward, 0.02)
+    assert out["reward"] == out["valid"].sum() and 1 <= out["reward"] <= 4  # L steps of 1 each
+    # the OU process moved through the scan's steps and comes back for the next episode
+    assert np.all(np.asarray(out["agent"].noise) != 0) and np.all(np.asarray(agent.noise) == 0)
 
 
 def test_seed_axis_map_and_vmap_give_the_same_numbers(mapped):
-    _, state, metrics = mapped
-    _, state_v, metrics_v = run(bester_config(seed_axis="vmap"), Countdown())
+    trainer, state, metrics = mapped
+    vmapped = dataclasses.replace(trainer.config, seed_axis="vmap")
+    _, state_v, metrics_v = run(vmapped, Countdown())
     for key in metrics:
         np.testing.assert_allclose(metrics_v[key], metrics[key], rtol=1e-5, atol=1e-6)
     for a, b in zip(jax.tree.leaves(state_v.seeds.agent), jax.tree.leaves(state.seeds.agent)):
