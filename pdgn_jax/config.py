@@ -101,7 +101,8 @@ class TrainConfig:
     # (lax.map; collection and evaluation stay vmapped), so XLA:CPU sees one seed's 2-D matmuls;
     # "vmap": every matmul batched over seeds, which XLA:CPU runs ~8% slower here (paper config,
     # 2 cores: 5 seeds at 0.99x vs 0.92x the speed of 5 one-seed runs) but an accelerator favours.
-    # Same results up to float rounding; docs/benchmarks/bench_train.md measures both.
+    # Same results up to float rounding; docs/benchmarks/bench_train.md measures both. Under the
+    # "step" schedule "map" runs each seed's whole episode loop in turn (step_schedule.py).
     seed_axis: str = "map"
     ckpt_every: int = 500  # episodes between checkpoints
     ckpt_keep: int = 3

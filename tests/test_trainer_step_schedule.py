@@ -10,6 +10,7 @@ import pytest
 from bester_helpers import Countdown, bester_config
 
 from pdgn_jax.config import resolve
+from pdgn_jax.runner import _first_failure
 from pdgn_jax.trainer import Trainer
 
 KEY = jax.random.PRNGKey(0)
@@ -158,3 +159,13 @@ def test_episode_schedule_numbers_are_bitwise_those_before_the_step_schedule():
         got = np.concatenate([np.asarray(first[key]), np.asarray(second[key])])
         np.testing.assert_array_equal(got, np.asarray(expected, np.float32), err_msg=key)
     assert np.isnan(np.asarray(second["test_success"])).all()  # spread has no success key
+
+
+def test_the_runner_takes_nan_losses_of_episodes_without_gradient_steps_for_no_loss():
+    config = bester_config()
+    nan = np.full((2, 1), np.nan, np.float32)
+    metrics = {"train_reward": np.ones((2, 1)), "test_reward": nan, "critic_loss": nan}
+    quiet = {**metrics, "gradient_steps": np.zeros((2, 1), np.float32)}
+    assert _first_failure(quiet, 0, [5], ("critic_loss",), config) is None
+    stepped = {**metrics, "gradient_steps": np.array([[0.0], [3.0]], np.float32)}
+    assert _first_failure(stepped, 0, [5], ("critic_loss",), config) == (1, 5, "critic_loss")
