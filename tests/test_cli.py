@@ -80,6 +80,7 @@ def test_train_resume_and_refuse_to_overwrite(capsys, tmp_path):
         "seed",
         "train_reward",
         "test_reward",
+        "test_success",
         "epsilon",
         "critic_loss",
         "actor_loss",
@@ -200,5 +201,6 @@ def test_python_m_entry_point_has_no_traceback():
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "pdgn: error: unknown algo 'nope'; valid: pdgn, pdgn-r, pdqn, dqn, os-scripted, random"
+        "pdgn: error: unknown algo 'nope'; valid: pdgn, pdgn-r, pdqn, dqn, os-scripted, random, "
+        "bester-pdqn, bester-mpdqn"
     ]
