@@ -54,7 +54,7 @@ def record_rollout(trainer, agent_state, key):
         "next_neighbor_mask": info["neighbor_mask"],
         "kind": kind,
         "param": param,
-        "reward": jnp.mean(traj.reward, axis=-1),
+        "reward": jnp.mean(extra["reward"], axis=-1),  # the env's (not × reward_scale)
         "done": extra["done"],
         "valid": extra["alive"],
         "episode_reward": episode_reward,

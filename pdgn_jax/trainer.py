@@ -19,7 +19,7 @@ instead of becoming selects that run both branches for every seed.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import partial
+from functools import cached_property, partial
 from typing import Any
 
 import jax
@@ -69,7 +69,6 @@ class Trainer:
             # so each seed's while loop and update cond are real branches (step_schedule.py)
             step_episode = jax.custom_batching.sequential_vmap(step_episode)
         self._updates, self._step_episode_fn = updates, step_episode
-        self.emits_success = "success" in self._info_shape()
 
     # Trainers with equal configs share compiled chunks (jit keys on the static `self`).
     def _key(self):
@@ -82,14 +81,15 @@ class Trainer:
         return isinstance(other, Trainer) and self._key() == other._key()
 
     # SHAPES
-    def _info_shape(self) -> dict:
-        """The keys of the env's step info (traced, not run): `success` is optional (SPEC §3)."""
+    @cached_property
+    def emits_success(self) -> bool:
+        """Whether the env's step info has `success` (optional, SPEC §3): traced once, not run."""
 
         def one_step(key):
             _, state = self.env.reset(key)
             return self.env.step(key, state, self.env.sample_action(key))[4]
 
-        return jax.eval_shape(one_step, jax.random.PRNGKey(0))
+        return "success" in jax.eval_shape(one_step, jax.random.PRNGKey(0))
 
     def example_transition(self) -> Transition:
         """The replay stores the env's float dtype: float64 under `jax_enable_x64` (SPEC §3:
@@ -156,7 +156,8 @@ class Trainer:
         -> (transitions with leading [T], valid bool[T], episode reward = mean over agents of the
         undiscounted return of the steps before a termination); with `record`, also a dict of the
         env states before and after each step, `alive` (bool[T], the steps before a
-        termination), `done` and the env's `info` (leading [T]), for rendering.
+        termination), `done`, the env's `info` and its `reward` (leading [T]), for rendering
+        (the transitions hold reward × reward_scale, what the replay learns from).
         """
         out = self._rollout(agent_state, key, epsilon, greedy, record)
         if record:
@@ -203,6 +204,7 @@ class Trainer:
                 "alive": alive,
                 "done": done,
                 "info": info,
+                "reward": reward,  # the env's, whatever the replay stores
             }
             success = info["success"] & alive if self.emits_success else None
             carry = (
