@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import errno
 import logging
+import math
 import shutil
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import orbax.checkpoint as ocp
 
 from pdgn_jax.errors import UserError
@@ -55,7 +57,7 @@ class Checkpoints:
         """Save, or leave nothing behind: a failed write (a full disk, a second Ctrl-C) removes
         its temporary directory, so the last good checkpoint stays the latest."""
         try:
-            self.manager.save(episode, args=ocp.args.StandardSave(state), force=True)
+            self.manager.save(episode, args=ocp.args.StandardSave(_storable(state)), force=True)
             self.manager.wait_until_finished()
         except BaseException as e:
             self._temporaries()
@@ -89,11 +91,12 @@ class Checkpoints:
         raise failures[0][1]
 
     def _restore(self, like, episode: int):
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(like))
         try:
-            return self.manager.restore(episode, args=ocp.args.StandardRestore(abstract))
+            restored = self.manager.restore(episode, args=ocp.args.StandardRestore(abstract))
         except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
             raise self._unusable(episode, e) from None
+        return _unstored(restored, like)
 
     def _set_aside(self, bad: list[int], good: int) -> None:
         aside = self.directory.parent / "checkpoints-corrupt"
@@ -120,8 +123,10 @@ class Checkpoints:
         episode = self.latest() if episode is None else episode
         if episode is None:
             raise UserError(f"no checkpoint in {self.directory}")
+        agent_like = like.seeds.agent
+        agent_abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(agent_like))
         abstract = {
-            "seeds": {"agent": jax.tree.map(ocp.utils.to_shape_dtype_struct, like.seeds.agent)},
+            "seeds": {"agent": agent_abstract},
             "episode": like.episode,
         }
         # the CheckpointManager's single unnamed item lives in <episode>/default
@@ -146,7 +151,7 @@ class Checkpoints:
                 f"checkpoint {self.directory / str(episode)} does not match this run's config "
                 "(the agent's parameters have other names or shapes)"
             )
-        return restored["seeds"]["agent"], int(restored["episode"])
+        return _unstored(restored["seeds"]["agent"], agent_like), int(restored["episode"])
 
     def _unusable(self, episode: int, e: Exception) -> UserError:
         first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
@@ -157,3 +162,19 @@ class Checkpoints:
 
     def close(self) -> None:
         self.manager.close()
+
+
+# orbax refuses arrays with no elements (a single-agent env's neighbour slots, i32[seeds, B, 1, 0]):
+# each is saved as one placeholder element and rebuilt from the template's shape on restore.
+def _is_empty(x) -> bool:
+    return math.prod(x.shape) == 0
+
+
+def _storable(tree):
+    return jax.tree.map(lambda x: jnp.zeros((1,), x.dtype) if _is_empty(x) else x, tree)
+
+
+def _unstored(restored, like):
+    return jax.tree.map(
+        lambda r, x: jnp.zeros(x.shape, x.dtype) if _is_empty(x) else r, restored, like
+    )
