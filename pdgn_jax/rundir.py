@@ -214,10 +214,11 @@ def summarise(
     (free space and resume)."""
     rows = read_rows(run_dir / "metrics.jsonl")
     done = 1 + max((r["episode"] for r in rows), default=-1)
-    finals, final_episode = [], None
+    finals, successes, final_episode = [], [], None
     for seed in seeds:
         evals = [r for r in rows if r["seed"] == seed and r["test_reward"] is not None]
         finals.append(evals[-1]["test_reward"] if evals else None)
+        successes.append(evals[-1].get("test_success") if evals else None)
         if evals:
             final_episode = evals[-1]["episode"]
     summary = {
@@ -232,6 +233,8 @@ def summarise(
         "final_eval_episode": final_episode,
         "final_test_reward": finals,
     }
+    if any(v is not None for v in successes):  # an env that reports success (Goal: P(goal))
+        summary["final_test_success"] = successes
     if message:
         summary["message"] = message
     if reason:

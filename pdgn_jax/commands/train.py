@@ -60,5 +60,8 @@ def run(args) -> int:
     if summary["status"] == "interrupted":
         return exit_code(summary)
     finals = ", ".join("-" if v is None else f"{v:.2f}" for v in summary["final_test_reward"])
+    success = summary.get("final_test_success")
+    if success is not None:
+        finals += "; success rate: " + ", ".join("-" if v is None else f"{v:.3f}" for v in success)
     print(f"pdgn: done: {run_dir} (final test reward per seed: {finals})")
     return 0
