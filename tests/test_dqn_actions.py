@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import envs_jax
 from envs_jax import HybridAction
 from pdgn_jax.agents import discrete_actions
 from pdgn_jax.config import make_env, resolve
@@ -95,3 +96,20 @@ def test_declared_no_ops_have_one_effect_and_the_kept_actions_differ(name, diffe
         np.testing.assert_array_equal(reward[i], reward[0])
     for i in range(len(same), len(pairs)):
         assert not (np.array_equal(obs[i], obs[0]) and np.array_equal(reward[i], reward[0]))
+
+
+def test_a_kind_with_two_numbers_gets_the_grid_of_both():
+    """Goal: kick-to takes (x, y), so 3 bins give its 3 × 3 grid; each shot 3 values. Rows are
+    whole HybridAction.param rows, zero outside the kind's columns."""
+    env = envs_jax.make("goal")
+    kinds, params = discrete_actions(env, 3)
+    np.testing.assert_array_equal(kinds, [0] * 9 + [1] * 3 + [2] * 3)
+    low, high = np.asarray(env.param_low), np.asarray(env.param_high)
+    kick = params[:9, :2]
+    xs, ys = np.linspace(low[0], high[0], 3), np.linspace(low[1], high[1], 3)
+    want = {(a, b) for a in xs for b in ys}
+    assert {tuple(np.round(r, 4)) for r in kick} == {tuple(np.round(w, 4)) for w in want}
+    assert np.all(params[:9, 2:] == 0) and np.all(params[9:, :2] == 0)
+    np.testing.assert_allclose(params[9:12, 2], np.linspace(low[2], high[2], 3), rtol=1e-6)
+    np.testing.assert_allclose(params[12:, 3], np.linspace(low[3], high[3], 3), rtol=1e-6)
+    assert np.all(params[9:12, 3] == 0) and np.all(params[12:, 2] == 0)

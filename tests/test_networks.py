@@ -142,3 +142,16 @@ def test_multipass_pass_k_sees_only_x_k():
     off = ~np.eye(3, dtype=bool)
     assert np.all(jacobian(multi)[off] == 0.0) and np.all(np.diag(jacobian(multi)) != 0.0)
     assert np.all(jacobian(single)[off] != 0.0)  # same weights, one pass: the kinds couple
+
+
+def test_multipass_keeps_every_column_of_a_kind_with_several_numbers():
+    """Goal's layout: kind 0 (kick-to) owns columns 0 and 1, kinds 1 and 2 one column each.
+    Pass k keeps all of kind k's columns, so Q_0 depends on both kick-to numbers and on no
+    shot parameter, and Q_1, Q_2 on their own column only."""
+    obs = jax.random.normal(jax.random.PRNGKey(1), (4,))
+    x = jnp.array([0.3, -0.2, 0.5, -0.4])
+    critic = Critic(num_kinds=3, hidden=(16,), multipass=True, param_kind=(0, 0, 1, 2))
+    params = critic.init(jax.random.PRNGKey(0), obs, x)
+    jac = np.asarray(jax.jacobian(lambda x: critic.apply(params, obs, x))(x))  # [Q_k, x_j]
+    owns = np.array([[1, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], bool)
+    assert np.all(jac[~owns] == 0.0) and np.all(jac[owns] != 0.0)
