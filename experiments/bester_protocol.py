@@ -1,0 +1,91 @@
+"""What experiments/platform.py and experiments/goal.py share: Bester, James & Konidaris 2019's
+protocol as presets, and their published table (experiments/pamdp_published.json) with the
+target the report judges. Not an experiment itself: each domain's file holds its own numbers."""
+
+import json
+from pathlib import Path
+
+BESTER_ALGOS = ("bester-mpdqn", "bester-pdqn")
+PUBLISHED = json.loads((Path(__file__).with_name("pamdp_published.json")).read_text())
+
+COMMON = {  # their run scripts' schedule, evaluation and exploration, on both domains
+    "episodes": 20_000,
+    "update_schedule": "step",  # one gradient step per env step ...
+    "warmup_episodes": 0,  # ... once the replay holds warmup_transitions
+    "batch_size": 128,
+    "eps_start": 1.0,
+    "eps_decay": 0.99 / 1000,  # linear over epsilon_steps = 1000 episodes ...
+    "eps_end": 0.01,  # ... to epsilon_final
+    "eval_every": 500,  # ours, for the learning curves; theirs evaluate only after training
+    "eval_episodes": 20,
+    "final_eval_episodes": 1000,  # evaluation_episodes
+    "chunk_episodes": 500,
+    "ckpt_every": 2000,
+    "env_overrides": {},
+}
+
+LEARNER = {  # their agents' optimisation, on both domains
+    "lr_critic": 1e-3,  # learning_rate_actor (their Q-network is the "actor")
+    "lr_schedule": "constant",
+    "tau": 0.1,  # tau_actor
+    "tau_actor": 0.001,  # tau_actor_param
+}
+
+
+def presets(domain: dict, learner: dict) -> dict:
+    """paper (their protocol: COMMON + the domain's settings; Bester's agents get their learner,
+    the P-DGN paper's `pdqn` and `pdgn` keep their own), quick (a first look) and smoke (tests)."""
+    bester = {**LEARNER, **learner}
+    paper = {**COMMON, **domain, "algo_overrides": {a: bester for a in BESTER_ALGOS}}
+    tiny = {"critic_hidden": (16,), "policy_hidden": (16,)}
+    return {
+        "paper": paper,
+        "quick": {
+            **paper,
+            "episodes": 3000,  # theirs 20 000: a first look at the learning curves
+            "eval_every": 250,
+            "final_eval_episodes": 200,
+            "chunk_episodes": 250,
+            "ckpt_every": 1000,
+        },
+        "smoke": {
+            **paper,
+            "episodes": 6,
+            "warmup_transitions": 8,
+            "batch_size": 8,
+            "buffer_size": 200,
+            "encoder_hidden": (8,),
+            "encoder_out": 8,
+            "conv_hidden": 8,
+            "n_heads": 2,
+            **tiny,
+            "eval_every": 3,
+            "eval_episodes": 2,
+            "final_eval_episodes": 3,
+            "chunk_episodes": 3,
+            "ckpt_every": 3,
+            "algo_overrides": {a: {**bester, **tiny} for a in BESTER_ALGOS},
+        },
+    }
+
+
+def published_table(env: str, title: str, target: float) -> dict:
+    """Their published results for `env` (only what could be found) and the issue's target for
+    MP-DQN, fixed before any run: the mean over >= 10 seeds of the final number >= target."""
+    results = PUBLISHED["results"][env]
+    return {
+        "table": f"results table ({title})",
+        "source": PUBLISHED["source"],
+        "episodes": PUBLISHED["protocol"]["training_episodes"][env],
+        "runs": None,  # not in the text we could read
+        "digits": 3,
+        "note": "Only MP-DQN's published number could be found (experiments/pamdp_published.json).",
+        "results": {k: v for k, v in results.items() if isinstance(v, dict)},
+        "targets": {
+            "bester-mpdqn": {
+                "mean_at_least": target,
+                "seeds": 10,
+                "published": results["bester-mpdqn"]["mean"],
+            }
+        },
+    }
