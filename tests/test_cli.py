@@ -204,3 +204,11 @@ def test_python_m_entry_point_has_no_traceback():
         "pdgn: error: unknown algo 'nope'; valid: pdgn, pdgn-r, pdqn, dqn, os-scripted, random, "
         "bester-pdqn, bester-mpdqn"
     ]
+
+
+def test_envs_lists_sizes_and_the_numbers_a_kind_takes(capsys):
+    assert main(["envs", "goal"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("goal: 1 agent, obs_dim 17, kinds kick_to (2 numbers), shoot_goal")
+    assert main(["envs", "spread"]) == 0
+    assert "agents, obs_dim" in capsys.readouterr().out.splitlines()[0]
