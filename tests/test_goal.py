@@ -199,9 +199,9 @@ def wild_actions(env, rng, shape):
 
 # A step costs its batch's longest macro-action (~300 sub-steps among 10⁴ envs; the median is
 # 14) plus ~0.2 ms per sub-step of loop overhead on CPU, so wide batches and few steps are
-# cheapest: 10⁵ actions take ~10 s on 2 cores; the default suite runs a fifth of them.
+# cheapest: 10⁵ actions take ~10 s on 2 cores; the default suite runs 5000 of them.
 @pytest.mark.parametrize(
-    "envs, steps", [(1000, 20), pytest.param(10_000, 10, marks=pytest.mark.slow, id="1e5")]
+    "envs, steps", [(250, 20), pytest.param(10_000, 10, marks=pytest.mark.slow, id="1e5")]
 )
 def test_random_and_extreme_actions_keep_the_state_finite_and_in_the_field(envs, steps):
     env = AutoReset(envs_jax.make("goal"))

@@ -106,8 +106,9 @@ def greedy_actions(trainer, state, seeds, draws=5):
 @pytest.mark.parametrize(
     "algo, multipass, min_reward, max_mean_error",
     [
-        ("pdgn", False, 0.9, 0.3),
-        # the same check for P-DQN and the MP-DQN critic: slow suite (default suite time)
+        # ~30 s each, so all in the slow suite (the default suite's 10-minute budget), with the
+        # other learning checks (test_probe_bootstrap.py, test_agents_bester.py)
+        pytest.param("pdgn", False, 0.9, 0.3, marks=pytest.mark.slow),
         pytest.param("pdqn", False, 0.9, 0.3, marks=pytest.mark.slow),
         pytest.param("pdgn", True, 0.98, 0.1, marks=pytest.mark.slow),
     ],

@@ -64,6 +64,7 @@ def test_the_episode_schedule_stores_scaled_rewards_logs_the_envs_and_carries_th
     assert np.all(np.asarray(out["agent"].noise) != 0) and np.all(np.asarray(agent.noise) == 0)
 
 
+@pytest.mark.slow  # a second compile of the whole schedule (default suite time)
 def test_seed_axis_map_and_vmap_give_the_same_numbers(mapped):
     trainer, state, metrics = mapped
     vmapped = dataclasses.replace(trainer.config, seed_axis="vmap")
