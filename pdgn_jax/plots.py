@@ -72,7 +72,9 @@ def algo_curves(label, colour, train_series, test_series, window: int) -> AlgoCu
     return AlgoCurves(label, colour, window, curve_band(smoothed), curve_band(test_series))
 
 
-def plot_learning_curves(curves: list[AlgoCurves], stem: Path, title: str) -> list[Path]:
+def plot_learning_curves(
+    curves: list[AlgoCurves], stem: Path, title: str, test_label: str = "test reward"
+) -> list[Path]:
     """Draw the two panels and save stem.png (dpi 150) and stem.svg; returns the two paths."""
     from matplotlib.figure import Figure
 
@@ -96,7 +98,9 @@ def plot_learning_curves(curves: list[AlgoCurves], stem: Path, title: str) -> li
         ax.set_xlabel("Episode")
         ax.grid(alpha=0.3)
     ax_train.set_ylabel("Episode reward (mean over agents)")
-    ax_test.set_ylabel("Episode reward (mean over agents)")
+    ax_test.set_ylabel(
+        "Episode reward (mean over agents)" if test_label == "test reward" else test_label
+    )
     # below the panels, never over a band (bands of 5 algorithms can fill a whole panel)
     fig.legend(
         loc="outside lower center",

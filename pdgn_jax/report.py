@@ -32,12 +32,12 @@ from pdgn_jax.report_runs import (  # noqa: F401  (re-exported: the report's pub
     read_summary,
 )
 
-STAT_ROWS = {
-    "mean": "mean reward",
+STAT_ROWS = {  # the metric (reward, return, P(goal)) is named in the table's heading
+    "mean": "mean",
     "std": "standard deviation",
-    "best": "best reward",
-    "median": "median reward",
-    "worst": "worst reward",
+    "best": "best",
+    "median": "median",
+    "worst": "worst",
 }
 # The published table an experiment is compared with lives with the experiment:
 # experiments/<env>.py's PAPER_TABLE (this paper's numbers, copied so a fresh clone has them).

@@ -86,7 +86,9 @@ def write_outputs(report: dict, curves: list, out: Path) -> list[Path]:
             writer.writerow(
                 [key, *("" if v[key] is None else repr(v[key]) for v in values.values())]
             )
-    figs = plots.plot_learning_curves(curves, out / "figures" / "learning_curves", title(report))
+    figs = plots.plot_learning_curves(
+        curves, out / "figures" / "learning_curves", title(report), _label(report)
+    )
     (out / "report.md").write_text(markdown(report))
     return [out / "report.md", out / "report.json", out / "table.csv", *figs]
 
@@ -253,7 +255,7 @@ def _paper_section(report: dict, names: list[str]) -> list[str]:
 
     paper, ours = report["paper"], report["table"]["values"]
     both = [n for n in names if n in paper["results"]]
-    header = [""] + [f"{n} {who}" for n in both for who in ("(ours)", "(paper)")]
+    header = [""] + [f"{n} {who}" for n in both for who in ("(ours)", "(published)")]
     digits = paper.get("digits", 2)
     rows = [
         [label, *(fmt(src[n].get(k), digits) for n in both for src in (ours, paper["results"]))]
