@@ -251,3 +251,27 @@ def test_an_experiments_metric_and_targets_decide_what_reproduces(tmp_path, monk
     target = "target mean final P(goal) ≥ 0.6 over ≥ 5 seeds"
     assert f"P-DGN: {target} (published 0.5): **reproduces**" in md
     assert f"P-DQN: {target}: **does not reproduce**" in md
+
+
+def test_no_algorithm_in_the_published_table_gives_a_sentence_not_an_empty_table(
+    tmp_path, monkeypatch
+):
+    import sys
+    import types
+
+    fake = types.ModuleType("experiments.fakeplatform")
+    fake.PAPER_TABLE = {
+        "table": "results table",
+        "source": "Someone et al.",
+        "episodes": 20,
+        "results": {"bester-mpdqn": {"mean": 0.9}},
+        "targets": {"bester-mpdqn": {"mean_at_least": 0.8, "seeds": 5}},
+    }
+    monkeypatch.setitem(sys.modules, "experiments.fakeplatform", fake)
+    for algo, finals in (("pdgn", PDGN), ("pdqn", PDQN)):
+        write_run(tmp_path / algo, algo, finals, env="fakeplatform")
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "None of these algorithms is in the published results table (Someone et al.)." in md
+    assert "MP-DQN (Bester): target mean final test reward ≥ 0.8 over ≥ 5 seeds: not decided" in md
+    assert "| mean |\n" not in md

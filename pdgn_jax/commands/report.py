@@ -255,6 +255,12 @@ def _paper_section(report: dict, names: list[str]) -> list[str]:
 
     paper, ours = report["paper"], report["table"]["values"]
     both = [n for n in names if n in paper["results"]]
+    if not both:  # e.g. only the P-DGN paper's learners on Platform: nothing to set beside
+        return [
+            f"None of these algorithms is in the published {paper['table']} ({paper['source']}).",
+            "",
+            *_verdict_lines(report, paper),
+        ]
     header = [""] + [f"{n} {who}" for n in both for who in ("(ours)", "(published)")]
     digits = paper.get("digits", 2)
     rows = [
