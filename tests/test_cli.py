@@ -147,6 +147,8 @@ def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(capsys, tmp_path):
             assert r[key] is None or (isinstance(r[key], float) and math.isfinite(r[key])), r
 
 
+# ~15 s subprocess run: slow suite; test_runner_faults.py keeps the signal logic in the default one
+@pytest.mark.slow
 def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
     """A real SIGTERM (a scheduler's notice) to the real entry point: it behaves like Ctrl-C
     (tests/test_runner_faults.py sends SIGINT in-process) and exits 128 + 15."""

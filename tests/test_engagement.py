@@ -302,6 +302,7 @@ def _extreme_action(key, n, num_kinds):
     return HybridAction(kind, param)
 
 
+@pytest.mark.slow  # ~10 s; the default suite's budget (the env property tests run there too)
 def test_1e5_random_hybrid_actions_stay_finite_in_the_map_and_auto_reset():
     # 128 envs × 132 steps × 6 agents ≈ 1.01e5 actions, a third of them NaN/±inf/huge, with
     # auto-reset every 40 steps and targets random-walking (default σ).

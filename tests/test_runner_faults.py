@@ -185,6 +185,8 @@ def test_stale_temporaries_of_dead_writers_go_when_the_lock_is_taken(tmp_path):
 # TORN AND CORRUPT FILES
 
 
+# ~10 s: slow suite (default suite budget); test_report_runs.py covers torn lines for the report
+@pytest.mark.slow
 def test_a_torn_last_line_is_dropped_on_resume_and_timing_rows_too(capsys, tmp_path, reference):
     out = tmp_path / "run"
     config = resolve("spread", "pdgn", "smoke")

@@ -17,8 +17,9 @@ def train(seed_axis: str, algo: str):
     return jax.device_get(metrics), [np.asarray(x) for x in jax.tree.leaves(nets)]
 
 
-# P-DGN's case compiles the largest program: slow suite (DQN exercises the same seed_axis switch)
-@pytest.mark.parametrize("algo", [pytest.param("pdgn", marks=pytest.mark.slow), "dqn"])
+# Two whole-schedule compiles per case (~12-30 s): slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["pdgn", "dqn"])
 def test_map_and_vmap_train_alike(algo):
     (m_map, p_map), (m_vmap, p_vmap) = train("map", algo), train("vmap", algo)
     for key in m_map:

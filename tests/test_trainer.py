@@ -74,6 +74,7 @@ def test_resumed_run_ends_exactly_like_an_uninterrupted_one(smoke, tmp_path):
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.slow  # ~15 s: a second compile of the whole schedule (default suite budget)
 def test_make_train_is_one_pure_function_of_a_key(smoke):
     train = make_train(Trainer(smoke).env, smoke)
     keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
