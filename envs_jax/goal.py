@@ -58,6 +58,7 @@ from envs_jax.goal_dynamics import (
     substep,
     unit,
 )
+from envs_jax.graph import no_neighbors
 
 __all__ = ["Goal", "GoalConfig", "GoalState"]
 
@@ -157,7 +158,7 @@ class Goal(Environment):
         )
 
     def graph(self, state: GoalState):
-        return jnp.zeros((1, 0), jnp.int32), jnp.zeros((1, 0), bool)
+        return no_neighbors()
 
     # STEP
     def target(self, kind: jax.Array, param: jax.Array) -> jax.Array:
@@ -182,11 +183,12 @@ class Goal(Environment):
         reward = jnp.where(timeout, -goal_distance(c, state.ball_pos), loop.reward)
         new = loop.state.replace(time=time)
         terminated = loop.end | timeout  # the time limit is the original's terminal rule
+        neighbors, mask = no_neighbors()
         info = {
             "terminated": terminated,
             "truncated": jnp.zeros((), bool),
-            "neighbors": jnp.zeros((1, 0), jnp.int32),
-            "neighbor_mask": jnp.zeros((1, 0), bool),
+            "neighbors": neighbors,
+            "neighbor_mask": mask,
             "substeps": loop.substeps,
             "success": loop.scored & ~timeout,  # a goal: the step's reward is goal_reward
         }

@@ -83,3 +83,9 @@ def gather_relative(pos: jax.Array, neighbors: jax.Array, mask: jax.Array) -> ja
     """
     rel = pos[neighbors] - pos[:, None, :]
     return jnp.where(mask[..., None], rel, jnp.zeros_like(rel))
+
+
+def no_neighbors(num_agents: int = 1) -> tuple[jax.Array, jax.Array]:
+    """The empty graph of an env without neighbours (Platform, Goal: one agent):
+    (neighbors i32[N, 0], mask bool[N, 0])."""
+    return jnp.zeros((num_agents, 0), jnp.int32), jnp.zeros((num_agents, 0), bool)

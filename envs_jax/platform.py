@@ -36,6 +36,7 @@ import numpy as np
 from flax import struct
 
 from envs_jax.core import ConfigError, Environment, HybridAction, float_dtype
+from envs_jax.graph import no_neighbors
 from envs_jax.platform_dynamics import features, noise_draws, on_platforms, substep
 
 KIND_NAMES = ("run", "hop", "leap")
@@ -258,7 +259,7 @@ class Platform(Environment):
         return on_platforms(self.config, state.player_pos[0], state.player_pos[1])
 
     def graph(self, state: PlatformState):
-        return jnp.zeros((1, 0), jnp.int32), jnp.zeros((1, 0), bool)
+        return no_neighbors()
 
     def step(self, key: jax.Array, state: PlatformState, action: HybridAction):
         """One macro-action: the original's `step` (its whole sub-step loop); reward f[1],
@@ -287,11 +288,12 @@ class Platform(Environment):
         n, new, reward, terminated, success, _ = jax.lax.while_loop(cond, body, init)
         new = new.replace(t=state.t + 1)
         truncated = new.t >= c.max_steps
+        neighbors, mask = no_neighbors()
         info = {
             "terminated": terminated,
             "truncated": truncated,
-            "neighbors": jnp.zeros((1, 0), jnp.int32),
-            "neighbor_mask": jnp.zeros((1, 0), bool),
+            "neighbors": neighbors,
+            "neighbor_mask": mask,
             "substeps": n,
             "success": success,
         }
