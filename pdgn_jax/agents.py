@@ -24,6 +24,7 @@ from flax import struct
 
 from envs_jax import HybridAction
 from pdgn_jax.config import BESTER_ALGOS, TrainConfig
+from pdgn_jax.hparams import switched_on
 from pdgn_jax.losses import actor_objective, critic_loss, td_target, trr_loss
 from pdgn_jax.networks import Actor, Critic, QNetwork, neighbourhood, policy
 from pdgn_jax.replay import Transition
@@ -92,7 +93,7 @@ class ParamAgent:
         self.critic_opt, self.actor_opt = optimizer(config, critic_lr), optimizer(config, actor_lr)
         # TRR is a term of the loss only with λ > 0 and attention to regularise; otherwise it is
         # neither computed nor logged as a number (NaN), so P-DGN-R shows no fake zero loss.
-        self.uses_trr = config.trr_weight != 0.0 and config.relation_kernels > 0
+        self.uses_trr = switched_on(config.trr_weight, 0.0) and config.relation_kernels > 0
 
     # shapes of one graph, for init
     def _dummy(self):

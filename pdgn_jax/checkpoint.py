@@ -57,7 +57,8 @@ class Checkpoints:
         """Save, or leave nothing behind: a failed write (a full disk, a second Ctrl-C) removes
         its temporary directory, so the last good checkpoint stays the latest."""
         try:
-            self.manager.save(episode, args=ocp.args.StandardSave(_storable(state)), force=True)
+            stored = _storable(_without_config(state))
+            self.manager.save(episode, args=ocp.args.StandardSave(stored), force=True)
             self.manager.wait_until_finished()
         except BaseException as e:
             self._temporaries()
@@ -91,12 +92,14 @@ class Checkpoints:
         raise failures[0][1]
 
     def _restore(self, like, episode: int):
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(like))
+        stored_like = _without_config(like)
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(stored_like))
         try:
             restored = self.manager.restore(episode, args=ocp.args.StandardRestore(abstract))
         except Exception as e:  # orbax raises many types; all mean "cannot use this checkpoint"
             raise self._unusable(episode, e) from None
-        return _unstored(restored, like)
+        restored = _unstored(restored, stored_like)
+        return restored.replace(hparams=like.hparams) if hasattr(like, "hparams") else restored
 
     def _set_aside(self, bad: list[int], good: int) -> None:
         aside = self.directory.parent / "checkpoints-corrupt"
@@ -165,6 +168,13 @@ class Checkpoints:
 
 
 # orbax refuses arrays with no elements (a single-agent env's neighbour slots, i32[seeds, B, 1, 0]):
+def _without_config(state):
+    """A runner state without its lanes' traced settings (`RunnerState.hparams`): they are the
+    run's config (config.json), not state, so the checkpoint format does not depend on them and
+    a restore takes them from its template."""
+    return state.replace(hparams={}) if hasattr(state, "hparams") else state
+
+
 # each is saved as one placeholder element and rebuilt from the template's shape on restore.
 def _is_empty(x) -> bool:
     return math.prod(x.shape) == 0

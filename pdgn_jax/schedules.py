@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import optax
 
 from pdgn_jax.config import TrainConfig
+from pdgn_jax.hparams import switched_on
 
 
 def epsilon(config: TrainConfig, episode: jax.Array) -> jax.Array:
@@ -38,7 +39,7 @@ def step_sizes(config: TrainConfig) -> tuple[optax.Schedule, optax.Schedule]:
 def optimizer(config: TrainConfig, schedule: optax.Schedule) -> optax.GradientTransformation:
     """Adam with the given step-size schedule, after optional global-norm clipping."""
     adam = optax.adam(schedule)
-    if config.max_grad_norm > 0:
+    if switched_on(config.max_grad_norm, 0.0):
         return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
     return adam
 

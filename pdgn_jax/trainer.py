@@ -18,6 +18,7 @@ instead of becoming selects that run both branches for every seed.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from functools import cached_property, partial
 from typing import Any
@@ -29,6 +30,7 @@ from flax import struct
 from envs_jax.core import float_dtype
 from pdgn_jax.agents import make_agent
 from pdgn_jax.config import TrainConfig, make_env
+from pdgn_jax.hparams import bind, lane_values, switched_on, traced_names
 from pdgn_jax.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
 from pdgn_jax.schedules import epsilon as epsilon_schedule
 from pdgn_jax.step_schedule import LOSS_KEYS, episode_losses, run_episode
@@ -51,6 +53,9 @@ class SeedState:
 class RunnerState:
     seeds: SeedState  # every leaf has a leading [num_seeds] axis
     episode: jax.Array  # i32 scalar: episodes done, shared by all seeds
+    # {name: f[num_seeds]}: each lane's traced settings (hparams.py). Config, not state: a
+    # checkpoint leaves them out and a restore takes them from the template.
+    hparams: dict = struct.field(default_factory=dict)
 
 
 class Trainer:
@@ -121,9 +126,29 @@ class Trainer:
         buffer = init_buffer(self.example_transition(), self.buffer_capacity)
         return SeedState(agent=self.agent.init(k_init), buffer=buffer, key=k_run)
 
-    def init(self, seeds: Sequence[int]) -> RunnerState:
+    def init(self, seeds: Sequence[int], configs: Sequence[TrainConfig] | None = None):
+        """The runner state of every seed (a lane each). `configs` (one per lane, default this
+        trainer's config for all) supplies each lane's traced settings: a sweep's points share
+        one program when they differ only in those (hparams.structure)."""
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-        return RunnerState(seeds=self._init_seeds(keys), episode=jnp.zeros((), jnp.int32))
+        configs = [self.config] * len(seeds) if configs is None else list(configs)
+        if len(configs) != len(seeds):
+            raise ValueError(f"{len(configs)} configs for {len(seeds)} seeds")
+        return RunnerState(
+            seeds=self._init_seeds(keys),
+            episode=jnp.zeros((), jnp.int32),
+            hparams=lane_values(configs, traced_names(self.config)),
+        )
+
+    def bound(self, hparams: dict) -> Trainer:
+        """This trainer with one lane's traced settings (inside the program: tracers) in its
+        config and its agent; the static parts (shapes, structure) are this trainer's."""
+        if not hparams:
+            return self
+        clone = copy.copy(self)
+        clone.config = bind(self.config, hparams)
+        clone.agent = make_agent(clone.config, self.env)
+        return clone
 
     @partial(jax.jit, static_argnums=0)
     def _init_seeds(self, keys: jax.Array) -> SeedState:
@@ -144,7 +169,7 @@ class Trainer:
         """What the replay learns from: reward × reward_scale (Goal: 1/50); logged rewards are
         the env's own."""
         scale = self.config.reward_scale
-        return reward if scale == 1.0 else reward * jnp.asarray(scale, reward.dtype)
+        return reward * jnp.asarray(scale, reward.dtype) if switched_on(scale, 1.0) else reward
 
     def rollout(self, agent_state, key: jax.Array, epsilon, greedy: bool, record: bool = False):
         """One episode of `max_steps` steps; o′ is the observation the step returned, before any
@@ -215,7 +240,8 @@ class Trainer:
                 alive & ~done,
                 agent,
             )
-            paid = reward if self.config.reward_scale != 1.0 else None  # else traj.reward is it
+            # the env's reward when the replay stores a scaled one; else traj.reward is it
+            paid = reward if switched_on(self.config.reward_scale, 1.0) else None
             return carry, (transition, valid, alive, extra if record else None, paid, success)
 
         init = (
@@ -264,26 +290,29 @@ class Trainer:
         return jnp.mean(rewards), jnp.mean(success.astype(jnp.float32))
 
     # UPDATE
-    def learn(self, agent_state, buffer: ReplayBuffer, key: jax.Array):
+    def learn(self, agent_state, buffer: ReplayBuffer, key: jax.Array, hparams=None):
         """`epoch` gradient steps, each on `batch_size` transitions sampled uniformly.
 
         The batches are drawn first (the same draws as sampling before each step), so that with
         `seed_axis = "map"` only the updates, not the buffer, go through the per-seed loop."""
         keys = jax.vmap(jax.random.split)(jax.random.split(key, self.config.epoch))
         batches = jax.vmap(lambda k: sample(buffer, k, self.config.batch_size))(keys[:, 0])
-        agent_state, losses = self._updates(agent_state, batches, keys[:, 1])
+        agent_state, losses = self._updates(agent_state, batches, keys[:, 1], hparams or {})
         return agent_state, jax.tree.map(jnp.mean, losses)
 
-    def _scan_updates(self, agent_state, batches: Transition, keys: jax.Array):
+    def _scan_updates(self, agent_state, batches: Transition, keys: jax.Array, hparams: dict):
+        # the lane's settings are an argument, not a closure: sequential_vmap maps its arguments
+        agent = self.bound(hparams).agent
+
         def one(agent_state, batch_key):
-            return self.agent.update(agent_state, *batch_key)
+            return agent.update(agent_state, *batch_key)
 
         return jax.lax.scan(one, agent_state, (batches, keys))
 
-    def _step_episode(self, agent_state, buffer, key, epsilon, learn):
+    def _step_episode(self, agent_state, buffer, key, epsilon, learn, hparams: dict):
         """One "step"-schedule training episode of one seed -> (agent, buffer, train reward,
         mean losses, gradient steps); mapped seed by seed under seed_axis="map"."""
-        end = run_episode(self, agent_state, key, epsilon, False, buffer, learn)
+        end = run_episode(self.bound(hparams), agent_state, key, epsilon, False, buffer, learn)
         return end.agent, end.buffer, jnp.mean(end.returns), episode_losses(end), end.updates
 
     def _evaluation(self, agent, key, episode):
@@ -300,9 +329,12 @@ class Trainer:
             episode == c.episodes - 1, run(c.final_evaluations), run(c.eval_episodes)
         )
 
-    def episode(self, seed: SeedState, episode: jax.Array):
-        """One training episode of one seed; `episode` must be shared (unbatched) across seeds."""
-        c = self.config
+    def episode(self, seed: SeedState, episode: jax.Array, hparams: dict | None = None):
+        """One training episode of one seed; `episode` must be shared (unbatched) across seeds,
+        `hparams` are the seed's traced settings (default: the config's, as constants)."""
+        hparams = hparams or {}
+        bound = self.bound(hparams)
+        c = bound.config
         key, k_collect, k_learn, k_eval = jax.random.split(seed.key, 4)
         eps = epsilon_schedule(c, episode)
         nan = jnp.full((), jnp.nan, jnp.float32)  # metrics are logged as float32, even under x64
@@ -310,15 +342,15 @@ class Trainer:
         past_warmup = episode >= c.warmup_episodes
         if c.learns and c.update_schedule == "step":  # COLLECT and UPDATE step by step
             agent, buffer, train_reward, losses, steps = self._step_episode_fn(
-                seed.agent, seed.buffer, k_collect, eps, past_warmup
+                seed.agent, seed.buffer, k_collect, eps, past_warmup, hparams
             )
         elif c.learns:  # COLLECT, then UPDATE past warm-up
-            out = self._rollout(seed.agent, k_collect, eps, False)
+            out = bound._rollout(seed.agent, k_collect, eps, False)
             train_reward, collected = out["reward"], out["agent"]
             buffer = add(seed.buffer, out["traj"], out["valid"])
             agent, losses = jax.lax.cond(
                 past_warmup,
-                lambda: self.learn(collected, buffer, k_learn),
+                lambda: self.learn(collected, buffer, k_learn, hparams),
                 lambda: (collected, nan_losses),
             )
             steps = jnp.where(past_warmup, c.epoch, 0)
@@ -327,7 +359,7 @@ class Trainer:
             steps = jnp.zeros((), jnp.int32)
         is_eval = ((episode + 1) % c.eval_every == 0) | (episode == c.episodes - 1)
         test_reward, test_success = jax.lax.cond(
-            is_eval, lambda: self._evaluation(agent, k_eval, episode), lambda: (nan, nan)
+            is_eval, lambda: bound._evaluation(agent, k_eval, episode), lambda: (nan, nan)
         )
         metrics = {
             "train_reward": train_reward.astype(jnp.float32),
@@ -345,13 +377,15 @@ class Trainer:
 
         def body(carry, _):
             seeds, episode = carry
-            seeds, metrics = jax.vmap(self.episode, in_axes=(0, None))(seeds, episode)
+            seeds, metrics = jax.vmap(self.episode, in_axes=(0, None, 0))(
+                seeds, episode, state.hparams
+            )
             return (seeds, episode + 1), metrics
 
         (seeds, episode), metrics = jax.lax.scan(
             body, (state.seeds, state.episode), None, length=num_episodes
         )
-        return RunnerState(seeds=seeds, episode=episode), metrics
+        return state.replace(seeds=seeds, episode=episode), metrics
 
 
 def make_train(env, config: TrainConfig):
