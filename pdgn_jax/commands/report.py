@@ -14,7 +14,11 @@ from pathlib import Path
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("dir", help="experiment directory (every folder below with a config.json)")
+    parser.add_argument(
+        "dir",
+        help="experiment directory (every folder below with a config.json), or a sweep "
+        "directory (one with a sweep.json: its points are ranked instead)",
+    )
     parser.add_argument(
         "--final-window",
         type=int,
@@ -44,6 +48,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    if (Path(args.dir) / "sweep.json").is_file():  # a sweep ranks points, not algorithms
+        from pdgn_jax.report_sweep import make_sweep_report
+
+        return make_sweep_report(args.dir, out=args.out, final_window=args.final_window)
     return make_report(
         args.dir,
         out=args.out,
