@@ -112,6 +112,16 @@ class _Run:
     metrics_log: AppendLog | None = None
     timing_log: AppendLog | None = None
     bar: object = None
+    # a sweep program (sweep.py): one config per lane; `seeds` are then the lanes' ids and
+    # `lane_seeds` their seeds. A lane that turns non-finite stops nothing: its neighbours are
+    # other settings, independent of it; its first failure goes to lane_failures.json.
+    lane_configs: list[TrainConfig] | None = None
+    lane_seeds: list[int] | None = None
+
+    def init_state(self):
+        if self.lane_configs is None:
+            return self.trainer.init(self.seeds)
+        return self.trainer.init(self.lane_seeds, self.lane_configs)
 
     def last_checkpoint(self) -> int | None:
         return None if self.checkpoints is None else self.checkpoints.latest()
@@ -180,25 +190,33 @@ def run_training(
     progress: bool = True,
     log=print,
     max_chunks: int | None = None,
+    lanes: tuple[list[int], list[TrainConfig]] | None = None,
 ) -> dict:
     """Train `config` for every seed (vmapped) into `run_dir`; returns the summary.
+
+    `lanes` = (seeds, configs), one per lane, trains a sweep program (sweep.py): `seeds` are
+    then the lanes' ids (what metrics.jsonl calls "seed"), each lane keys its streams by its own
+    seed and takes its traced settings from its config.
 
     `max_chunks` stops after that many compiled chunks as Ctrl-C would (checkpoint, status
     "interrupted"), e.g. for time-sliced jobs; `--resume` continues such a run. The run holds
     the directory's lock throughout (one process per run directory)."""
     run_dir = Path(run_dir)
     with hold(run_dir, log), _Signals() as signals:
-        return _run(config, list(seeds), run_dir, resume, progress, log, max_chunks, signals)
+        return _run(config, list(seeds), run_dir, resume, progress, log, max_chunks, signals, lanes)
 
 
-def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals) -> dict:
+def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals, lanes) -> dict:
     trainer = Trainer(config)
     mib = trainer.buffer_bytes_per_seed() / 2**20
+    who = f"seeds {seeds}" if lanes is None else f"{len(seeds)} lanes (points × seeds)"
     log(
-        f"pdgn: {config.env}/{config.algo} ({config.preset}), seeds {seeds}, "
+        f"pdgn: {config.env}/{config.algo} ({config.preset}), {who}, "
         f"{config.episodes} episodes; replay {mib:.0f} MiB per seed -> {run_dir}"
     )
     run = _Run(trainer, config, seeds, run_dir, signals, max_chunks)
+    if lanes is not None:
+        run.lane_seeds, run.lane_configs = list(lanes[0]), list(lanes[1])
     # Every way out ends in a summary.json or a one-line error: the files close after the
     # handlers below have written the summary, and a late signal cannot cut either short.
     with contextlib.ExitStack() as files:
@@ -256,7 +274,7 @@ def _open_and_train(run: _Run, resume, progress, log, files) -> tuple[str, str, 
     """Restore (on resume), drop the rows past the checkpoint, train -> (status, message,
     reason). Raises OSError on a failed write, Aborted on a second signal."""
     config, run_dir = run.config, run.run_dir
-    state = run.trainer.init(run.seeds)
+    state = run.init_state()
     run.checkpoints = Checkpoints(run_dir, config.ckpt_keep, log=log)
     _closing(files, run.checkpoints.close)
     metrics_path, timing_path = run_dir / "metrics.jsonl", run_dir / "timing.jsonl"
@@ -295,8 +313,12 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
         state, metrics = run.trainer.train_chunk(state, n)
         metrics = jax.device_get(metrics)
         seconds = time.perf_counter() - tic
-        failure = _first_failure(metrics, episode, seeds, losses, config)
         rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
+        if run.lane_configs is not None:
+            _note_lane_failures(run, metrics, episode, losses)
+            failure = None
+        else:
+            failure = _first_failure(metrics, episode, seeds, losses, config)
         if failure:
             bad_episode, bad_seed, key = failure
             run.metrics_log.append([r for r in rows if r["episode"] < bad_episode])
@@ -342,6 +364,34 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
             None,
         )
     return "finished", "", None
+
+
+LANE_FAILURES = "lane_failures.json"
+
+
+def read_lane_failures(run_dir: Path) -> dict[int, dict]:
+    """{lane id: {"episode", "key"}} of a sweep program's lanes that turned non-finite."""
+    path = Path(run_dir) / LANE_FAILURES
+    if not path.exists():
+        return {}
+    return {int(k): v for k, v in json.loads(path.read_text()).items()}
+
+
+def _note_lane_failures(run: _Run, metrics: dict, first_episode: int, losses) -> None:
+    """Record each lane's first non-finite value (lane_failures.json, written atomically);
+    rows already hold null there, and the lane trains on with the others."""
+    known = read_lane_failures(run.run_dir)
+    new = {}
+    for s, lane in enumerate(run.seeds):
+        if lane in known:
+            continue
+        one = {k: np.asarray(v)[:, s : s + 1] for k, v in metrics.items()}
+        failure = _first_failure(one, first_episode, [lane], losses, run.config)
+        if failure:
+            new[lane] = {"episode": failure[0], "key": failure[2]}
+    if new:
+        merged = {str(k): v for k, v in sorted({**known, **new}.items())}
+        write_atomic(run.run_dir / LANE_FAILURES, json.dumps(merged, indent=2) + "\n")
 
 
 def _postfix(metrics: dict, episodes_per_s: float) -> str:

@@ -1,0 +1,60 @@
+"""`pdgn sweep`: a grid or random search over settings, points × seeds in as few programs as the
+settings allow (pdgn_jax/sweep.py), then the sweep report. Rerunning the same command resumes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pdgn_jax.commands import add_run_arguments, seed_list
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--env", default="spread", help="environment (default spread)")
+    parser.add_argument("--algo", default="pdgn", help="algorithm (default pdgn)")
+    parser.add_argument("--preset", default="quick", help="paper | quick | smoke (default quick)")
+    add_run_arguments(parser, "per point")
+    parser.add_argument(
+        "--grid",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="NAME=V1,V2",
+        required=True,
+        help="swept settings (env settings as env.NAME); with --random also NAME=LO:HI ranges "
+        "(log-uniform when LO > 0)",
+    )
+    parser.add_argument(
+        "--random", type=int, metavar="N", help="N random points instead of the full grid"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="the random search's seed (default 0)")
+    parser.add_argument(
+        "--out", type=Path, help="sweep directory (default runs/sweep-<env>-<algo>-<preset>)"
+    )
+    parser.add_argument("--no-report", action="store_true", help="train only")
+
+
+def run(args) -> int:
+    from pdgn_jax import sweep
+    from pdgn_jax.config import parse_sets
+    from pdgn_jax.report_sweep import make_sweep_report
+
+    seeds = seed_list(args)
+    axes = sweep.parse_axes(args.grid)
+    if args.random is None:
+        points = sweep.grid_points(axes)
+        header = {"mode": "grid", "axes": axes, "random": None}
+    else:
+        points = sweep.random_points(axes, args.random, args.seed)
+        header = {"mode": "random", "axes": axes, "random": {"n": args.random, "seed": args.seed}}
+    train_sets, env_sets = parse_sets(args.set)
+    header = {**header, "sets": train_sets, "env_sets": env_sets}
+    plan = sweep.plan(args.env, args.algo, args.preset, seeds, points, train_sets, env_sets, header)
+    out = args.out or Path("runs") / f"sweep-{args.env}-{args.algo}-{args.preset}"
+    print(
+        f"pdgn: sweep of {len(plan.points)} point(s) × {len(seeds)} seed(s) in "
+        f"{len(plan.programs)} program(s) -> {out}"
+    )
+    status = sweep.run_sweep(plan, out, progress=not args.no_progress)
+    if status == "interrupted":
+        return 130
+    return 0 if args.no_report else make_sweep_report(out)
