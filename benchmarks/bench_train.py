@@ -1,5 +1,6 @@
 """Trainer throughput of P-DGN on spread (paper config), its GFLOP/s against a matmul roofline,
-against PyTorch, and 5 vmapped seeds against 5 sequential runs.
+against PyTorch, 5 vmapped seeds against 5 sequential runs, and a sweep (P points × 5 seeds in one
+program) against its P 5-seed runs one after the other.
 
     make bench-train                      # writes docs/benchmarks/bench_train.md
     .venv/bin/python benchmarks/bench_train.py [--quick] [--rounds R] [--out PATH] [--no-torch]
@@ -11,7 +12,8 @@ cores the program kept busy, and other processes' load moves it less than the wa
 1. update step (`ParamAgent.update`, S = 512 transitions × N = 5 agents, `epoch` steps scanned
    in one program like `Trainer.learn`) for 1 seed and 5 vmapped seeds; training
    (`Trainer.train_chunk`: collection + `epoch` updates per episode) for 1 seed, 5 vmapped seeds
-   and 5 sequential 1-seed runs; compile times apart;
+   and 5 sequential 1-seed runs; compile times apart; every chunk takes its traced settings as
+   per-lane arguments (hparams.py), as `pdgn train` does;
 2. GFLOP/s of the update: FLOPs from XLA's cost analysis, cross-checked with an analytic count of
    the networks' matmuls, against (a) a 2048³ f32 matmul and (b) the update's own matmul shapes
    (forward, input-gradient and weight-gradient forms, weighted by use) timed alone;
@@ -19,7 +21,10 @@ cores the program kept busy, and other processes' load moves it less than the wa
    threads), when torch is installed (`make install-torch`), after checking that both compute the
    same step: one deterministic update (policy mean) from the same parameters and batch;
 4. the update compiled with this jaxlib's default YNNPACK fusions (what `pdgn_jax` turns off, see
-   pdgn_jax/__init__.py) beside the project's setting.
+   pdgn_jax/__init__.py) beside the project's setting;
+5. `pdgn sweep`'s case: P = 4 points that differ only in lr_critic (a traced setting) × 5 seeds as
+   the 20 lanes of one `train_chunk`, against the P 5-seed runs, one after the other, of one
+   compiled 5-lane program (same shapes; each point's values are its arguments).
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from jax import lax
 
 import pdgn_jax  # noqa: F401  (first: sets XLA_FLAGS before JAX starts its CPU backend)
 from pdgn_jax.config import TrainConfig, resolve
+from pdgn_jax.hparams import structure
 from pdgn_jax.replay import ReplayBuffer, sample
 from pdgn_jax.trainer import RunnerState, Trainer
 
@@ -52,7 +58,9 @@ YNN_DEFAULT = {  # this jaxlib's default YNNPACK fusions (dots, reductions), for
     "xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_INDIVIDUAL_DOT,"
     "LIBRARY_FUSION_TYPE_REDUCE"
 }
-TARGETS = {"roofline": 0.60, "torch": 2.0, "seeds": 1.0}
+# the sweep's points: one traced setting, so all P points train as lanes of one program
+SWEEP = ("lr_critic", (1e-2, 3e-3, 1e-3, 3e-4))
+TARGETS = {"roofline": 0.60, "torch": 2.0, "seeds": 1.0, "sweep": 0.9}
 BEGIN, END = "<!-- bench_train output: begin -->", "<!-- bench_train output: end -->"
 
 
@@ -89,10 +97,13 @@ def compile_timed(jitted, *args, options=None):
 
 
 # SETUP
-def filled_state(trainer: Trainer, seeds: list[int], episodes: int = 8) -> RunnerState:
+def filled_state(
+    trainer: Trainer, seeds: list[int], configs: list[TrainConfig] | None = None, episodes: int = 8
+) -> RunnerState:
     """Seeds past warm-up with full buffers: `episodes` ε = 1 episodes collected per seed, tiled
-    over the whole ring buffer (realistic memory footprint and sampling)."""
-    state = trainer.init(seeds)
+    over the whole ring buffer (realistic memory footprint and sampling); each lane's traced
+    settings from its config in `configs` (`Trainer.init`)."""
+    state = trainer.init(seeds, configs)
 
     def one(seed):
         keys = jax.random.split(seed.key, episodes)
@@ -107,15 +118,19 @@ def filled_state(trainer: Trainer, seeds: list[int], episodes: int = 8) -> Runne
         )
 
     seeds_state = jax.jit(jax.vmap(one))(state.seeds)
-    return RunnerState(seeds=seeds_state, episode=jnp.asarray(trainer.config.warmup_episodes))
+    return state.replace(seeds=seeds_state, episode=jnp.asarray(trainer.config.warmup_episodes))
 
 
 def pick(tree, i):
     return jax.tree.map(lambda x: x[i], tree)
 
 
-def pick_range(tree, i):
-    return jax.tree.map(lambda x: x[i : i + 1], tree)
+def lanes(state: RunnerState, start: int, stop: int) -> RunnerState:
+    """Lanes start..stop-1 of `state` (a copy: train_chunk donates what it is given)."""
+    return state.replace(
+        seeds=jax.tree.map(lambda x: x[start:stop], state.seeds),
+        hparams=jax.tree.map(lambda x: x[start:stop], state.hparams),
+    )
 
 
 # FLOPS
@@ -288,9 +303,7 @@ def update_programs(trainer: Trainer, state: RunnerState, options=None):
 def chunk_programs(trainer: Trainer, state: RunnerState, episodes: int):
     """Compiled `Trainer.train_chunk` for 5 seeds (seed_axis "map" and "vmap") and for 1 seed
     (used 5 times in sequence)."""
-    singles = [
-        RunnerState(seeds=pick_range(state.seeds, i), episode=state.episode) for i in range(SEEDS)
-    ]
+    singles = [lanes(state, i, i + 1) for i in range(SEEDS)]
     out = {}
     for axis in ("map", "vmap"):
         variant = Trainer(dataclasses.replace(trainer.config, seed_axis=axis), trainer.env)
@@ -300,6 +313,26 @@ def chunk_programs(trainer: Trainer, state: RunnerState, episodes: int):
     one, c1 = compile_timed(Trainer.train_chunk, trainer, singles[0], episodes)
     out["one"] = (one, singles, c1)
     return out
+
+
+def sweep_programs(trainer: Trainer, episodes: int):
+    """The sweep's one program: P points × SEEDS seeds as lanes (`sweep._lanes`' order: every
+    seed of the first point, then of the second, …), and the states of the P separate SEEDS-seed
+    runs, each the same lanes as its part of the sweep. The separate runs need no program of
+    their own: their states have the 5-seed chunk's shapes and differ only in the lane values
+    they pass, so they call `chunk_programs`' compiled "map" chunk (seed_axis map: the paper
+    config's, so the sweep's too)."""
+    name, values = SWEEP
+    points = [dataclasses.replace(trainer.config, **{name: v}) for v in values]
+    if any(structure(p) != structure(trainer.config) for p in points):
+        raise SystemExit(
+            f"bench_train: {name} is not traced; the sweep would be {len(values)} programs"
+        )
+    seeds = list(range(SEEDS)) * len(points)
+    state = filled_state(trainer, seeds, [p for p in points for _ in range(SEEDS)])
+    separate = [lanes(state, j * SEEDS, (j + 1) * SEEDS) for j in range(len(points))]
+    sweep, seconds = compile_timed(Trainer.train_chunk, trainer, state, episodes)
+    return sweep, state, seconds, separate
 
 
 def run_chunk(compiled, state: RunnerState, episode):
@@ -421,6 +454,9 @@ def main() -> None:
     print(f"update programs compiled ({upd['one'][2]:.0f} s, {upd['many'][2]:.0f} s)", flush=True)
     chunks = chunk_programs(trainer, state, episodes)
     print(f"train_chunk compiled ({chunks['one'][2]:.0f} s, {chunks['map'][2]:.0f} s)", flush=True)
+    sweep, sweep_state, sweep_compile, separate = sweep_programs(trainer, episodes)
+    P = len(SWEEP[1])
+    print(f"sweep compiled ({sweep_compile:.0f} s)", flush=True)
     do_torch = not args.no_torch and torch_available()
 
     check = None
@@ -430,7 +466,10 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             check = torch_check(trainer, state, Path(tmp))
         print(f"torch check: {check}", flush=True)
-    t = {k: Timing([], []) for k in ("u1", "u5", "um", "y1", "y5", "cm", "cv", "seq", "c1")}
+    t = {
+        k: Timing([], [])
+        for k in ("u1", "u5", "um", "y1", "y5", "cm", "cv", "seq", "c1", "sw", "sep")
+    }
     torch_runs = []
     states = {"cm": chunks["map"][1], "cv": chunks["vmap"][1]}
     singles = list(chunks["one"][1])
@@ -456,13 +495,22 @@ def main() -> None:
                 t["c1"].walls.append(wall), t["c1"].cpus.append(cpu)
         if r > 0:
             t["seq"].walls.append(seq_wall), t["seq"].cpus.append(seq_cpu)
+        sweep_state, wall, cpu = run_chunk(sweep, sweep_state, c.warmup_episodes)
+        if r > 0:
+            t["sw"].walls.append(wall), t["sw"].cpus.append(cpu)
+        sep_wall = sep_cpu = 0.0
+        for j in range(P):
+            separate[j], wall, cpu = run_chunk(chunks["map"][0], separate[j], c.warmup_episodes)
+            sep_wall, sep_cpu = sep_wall + wall, sep_cpu + cpu
+        if r > 0:
+            t["sep"].walls.append(sep_wall), t["sep"].cpus.append(sep_cpu)
         if do_torch:
             run = torch_round(steps=5 if args.quick else 10)
             if run:
                 torch_runs.append(run)
         print(f"round {r + 1}/{rounds} done, load {os.getloadavg()[0]:.1f}", flush=True)
     if rounds == 1:  # keep something for the chunk timings
-        for k in ("cm", "cv", "c1", "seq"):
+        for k in ("cm", "cv", "c1", "seq", "sw", "sep"):
             t[k] = Timing([float("nan")], [float("nan")])
     roof = roofline(config, env, rounds, args.quick)
 
@@ -477,6 +525,14 @@ def main() -> None:
     ep5 = SEEDS * episodes / t["cm"].wall
     ep5v = SEEDS * episodes / t["cv"].wall
     epseq = SEEDS * episodes / t["seq"].wall
+    ep_sw, ep_sep = P * SEEDS * episodes / t["sw"].wall, P * SEEDS * episodes / t["sep"].wall
+    ratio_sweep = t["sep"].wall / t["sw"].wall
+    # same work: after the same calls from the same lanes, the sweep's agents are the runs'
+    same = all(
+        bool(jnp.array_equal(a[j * SEEDS : (j + 1) * SEEDS], b))
+        for j, run in enumerate(separate)
+        for a, b in zip(jax.tree.leaves(sweep_state.seeds.agent), jax.tree.leaves(run.seeds.agent))
+    )
     out = lines + [
         f"- load average at end: {', '.join(f'{x:.1f}' for x in os.getloadavg())}",
         f"- config: spread `paper` preset, algo pdgn: S = {c.batch_size} transitions × N = "
@@ -504,6 +560,12 @@ def main() -> None:
         f"{chunks['vmap'][2]:.1f} s |",
         f"| train_chunk {episodes} ep, 1 seed × {SEEDS} in sequence | {fmt_time(t['seq'])} | "
         f"{t['seq'].cores:.2f} | {epseq * E:.2f} | {epseq * steps_ep:.1f} | (same as 1 seed) |",
+        f"| train_chunk {episodes} ep, sweep: {P} points × {SEEDS} seeds in one program | "
+        f"{fmt_time(t['sw'])} | {t['sw'].cores:.2f} | {ep_sw * E:.2f} | {ep_sw * steps_ep:.1f} | "
+        f"{sweep_compile:.1f} s |",
+        f"| train_chunk {episodes} ep, {SEEDS} seeds × {P} points in sequence | "
+        f"{fmt_time(t['sep'])} | {t['sep'].cores:.2f} | {ep_sep * E:.2f} | "
+        f"{ep_sep * steps_ep:.1f} | (the {SEEDS}-seed map program) |",
         "",
         "### 2. GFLOP/s of the update step against a matmul roofline",
         "",
@@ -575,6 +637,17 @@ def main() -> None:
         f"vmapped {1e3 * t['u5'].wall:,.0f} ms ({SEEDS * t['u1'].wall / t['u5'].wall:.2f}×); "
         f"mapped {1e3 * t['um'].wall:,.0f} ms ({SEEDS * t['u1'].wall / t['um'].wall:.2f}×)",
         "",
+        "### 5. A sweep in one program against its points' runs (same work)",
+        "",
+        f"- {P} points ({SWEEP[0]} ∈ {{{', '.join(f'{v:g}' for v in SWEEP[1])}}}, a traced "
+        f"setting) × {SEEDS} seeds: one {P * SEEDS}-lane train_chunk call {fmt_time(t['sw'])}; "
+        f"the {P} points' {SEEDS}-seed calls one after the other {fmt_time(t['sep'])}, summed: "
+        f"the sweep has {ratio_sweep:.2f}× their throughput. The {P} separate runs call the "
+        f"one compiled {SEEDS}-seed program of the seed_axis map row (equal shapes; each "
+        f"point's lane values are its arguments), so neither side pays a compile per point; "
+        f"both start from the same filled lanes, and after the rounds the sweep's agents are "
+        f"{'bitwise' if same else 'NOT'} the separate runs'",
+        "",
         "### Targets",
         "",
         "| target | reached | |",
@@ -591,6 +664,9 @@ def main() -> None:
         f"| {SEEDS} seeds in one program ≥ {TARGETS['seeds']:.1f}× {SEEDS} sequential | "
         f"{ratio_seeds:.2f}× (seed_axis map), {ratio_vmap:.2f}× (vmap) | "
         f"{'met' if max(ratio_seeds, ratio_vmap) >= TARGETS['seeds'] else 'not met'} |",
+        f"| a sweep of {P} points in one program ≥ {TARGETS['sweep']:.1f}× their summed "
+        f"throughput | {ratio_sweep:.2f}× | "
+        f"{'met' if ratio_sweep >= TARGETS['sweep'] else 'not met'} |",
     ]
     text = "\n".join(out)
     print("\n" + text)
