@@ -79,3 +79,16 @@ def test_run_config_with_unknown_keys_is_an_error_but_seeds_are_not(tmp_path, ca
     (tmp_path / "config.json").write_text(json.dumps({**payload, "learning_rate": 1e-3}))
     assert main(["train", "--resume", str(tmp_path), "--no-progress"]) == 2
     assert "unknown setting(s) learning_rate" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", ["pdgn", "pdqn", "dqn"])
+def test_spread_paper_preset_is_table_4_whatever_the_tuned_one_does(algo):
+    """Table 4 (shared/paper/tables.json, "table4_spread_params") as the paper preset resolves
+    it for each algorithm of Table 5: the tuned preset's changes never leak into it."""
+    c = resolve("spread", algo, "paper")
+    assert (c.episodes, c.epoch, c.batch_size, c.buffer_size) == (5000, 5, 512, 100_000)
+    assert (c.lr_critic, c.lr_actor, c.gamma, c.tau, c.trr_lambda) == (1e-2, 1e-3, 0.9, 0.01, 0.03)
+    assert (c.eps_start, c.eps_decay, c.eps_end, c.warmup_episodes) == (1.0, 2e-4, 0.1, 800)
+    assert (c.n_heads, c.encoder_hidden, c.encoder_out, c.conv_hidden) == (8, (32,), 64, 64)
+    assert (c.policy_hidden, c.critic_hidden) == ((1024, 256), (256, 128, 256))
+    assert not c.multipass and c.lr_schedule == "robbins_monro" and c.env_overrides == ()
