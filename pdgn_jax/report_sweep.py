@@ -163,10 +163,24 @@ def _entry(p: Point) -> dict:
     }
 
 
+def _typed(value):
+    if not isinstance(value, str):
+        return value
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        return value
+
+
 def axis_values(sweep: dict, points: list[dict], name: str) -> list:
     """The values of one setting in the order a reader expects: a grid's list as written (then
     any value a point has beyond it), else the distinct values of the points, sorted if numeric."""
     given = (sweep.get("axes") or {}).get(name)
+    if sweep.get("mode") == "grid" and isinstance(given, list):
+        # sweep.json keeps a grid's values as typed on the command line ("1e-3"); the points
+        # hold them parsed (0.001), as JSON where they are (config.parse_value, without its
+        # import of jax)
+        given = [_typed(v) for v in given]
     values = [p["settings"].get(name) for p in points]
     distinct = list(
         {value_key(v): v for v in (given if isinstance(given, list) else []) + values}.values()

@@ -170,6 +170,14 @@ def test_layout_heatmap_only_for_two_swept_grid_axes():
     assert layout("grid", [1], [2]) == ("panels", ["a", "b"])  # nothing varies: every axis
 
 
+def test_a_grid_typed_as_text_is_read_as_its_points_values():
+    """sweep.json keeps the command line's "1e-3"; the points hold 0.001: one value, not two."""
+    sweep = {"mode": "grid", "axes": {"lr": ["1e-3", "3e-4"], "h": ["[8]", "[16,16]"]}}
+    points = [{"settings": {"lr": lr, "h": h}} for lr in (1e-3, 3e-4) for h in ([8], [16, 16])]
+    assert report_sweep.axis_values(sweep, points, "lr") == [1e-3, 3e-4]
+    assert report_sweep.axis_values(sweep, points, "h") == [[8], [16, 16]]
+
+
 def test_log_axis_only_for_positive_values_spanning_ten():
     assert plots_sweep.log_axis([1e-4, 1e-3, 1e-2])
     assert not plots_sweep.log_axis([1, 2, 4])
