@@ -58,6 +58,28 @@ PRESETS = {
         "chunk_episodes": 25,
         "ckpt_every": 250,
     },
+    # Found by the sweeps of docs/diagnosis-spread.md (one per algorithm, the same grid for P-DGN
+    # and P-DQN, 4 points × 2 seeds at 750 episodes; reports in docs/results/sweep-spread-*):
+    # the quick preset's env, networks, γ, τ, λ, heads and batch, on a 1000-episode schedule
+    # scaled as quick's is (warm-up 20 %, ε reaching 0.1 at 90 %, κ = 2 × episodes), with
+    # MP-DQN's multi-pass critic for the parametrised learners and each algorithm's best step sizes.
+    "tuned": {
+        **PAPER,
+        "episodes": 1000,  # quick 2500, paper 5000
+        "warmup_episodes": 200,
+        "batch_size": 128,
+        "eps_decay": 1e-3,
+        "lr_kappa": 2000.0,
+        "eval_every": 25,
+        "chunk_episodes": 25,
+        "ckpt_every": 250,
+        "algo_overrides": {
+            # multipass: Q_k sees kind k's parameter only (the diagnosis' main finding)
+            "pdgn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
+            "pdqn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
+            "dqn": {"lr_critic": 3e-4},
+        },
+    },
     "smoke": {
         **PAPER,
         # seconds, for tests: tiny networks and budget
