@@ -18,7 +18,11 @@ from pdgn_jax.errors import TrainingFailed, UserError
 
 def add_arguments(parser) -> None:
     parser.add_argument("--env", default="spread", help="environment (default spread)")
-    parser.add_argument("--preset", default="paper", help="paper | quick | smoke (default paper)")
+    parser.add_argument(
+        "--preset",
+        default="paper",
+        help="paper | quick | smoke (spread also tuned; default paper): experiments/<env>.py",
+    )
     add_run_arguments(parser, "per algorithm")
     parser.add_argument(
         "--algos", nargs="+", metavar="ALGO", help="a subset of the table's algorithms"

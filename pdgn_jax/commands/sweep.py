@@ -11,7 +11,9 @@ from pdgn_jax.commands import add_run_arguments, seed_list
 def add_arguments(parser) -> None:
     parser.add_argument("--env", default="spread", help="environment (default spread)")
     parser.add_argument("--algo", default="pdgn", help="algorithm (default pdgn)")
-    parser.add_argument("--preset", default="quick", help="paper | quick | smoke (default quick)")
+    parser.add_argument(
+        "--preset", default="quick", help="a preset of experiments/<env>.py (default quick)"
+    )
     add_run_arguments(parser, "per point")
     parser.add_argument(
         "--grid",

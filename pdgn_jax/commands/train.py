@@ -18,7 +18,8 @@ def add_arguments(parser) -> None:
         "--algo", help="pdgn | pdgn-r | pdqn | dqn | os-scripted | random (default pdgn)"
     )
     parser.add_argument(
-        "--preset", help="paper | quick | smoke (default paper): experiments/<env>.py"
+        "--preset",
+        help="paper | quick | smoke (spread also tuned; default paper): experiments/<env>.py",
     )
     add_run_arguments(parser, "in one program")
     parser.add_argument(
