@@ -167,7 +167,6 @@ class Checkpoints:
         self.manager.close()
 
 
-# orbax refuses arrays with no elements (a single-agent env's neighbour slots, i32[seeds, B, 1, 0]):
 def _without_config(state):
     """A runner state without its lanes' traced settings (`RunnerState.hparams`): they are the
     run's config (config.json), not state, so the checkpoint format does not depend on them and
@@ -175,6 +174,7 @@ def _without_config(state):
     return state.replace(hparams={}) if hasattr(state, "hparams") else state
 
 
+# orbax refuses arrays with no elements (a single-agent env's neighbour slots, i32[seeds, B, 1, 0]):
 # each is saved as one placeholder element and rebuilt from the template's shape on restore.
 def _is_empty(x) -> bool:
     return math.prod(x.shape) == 0

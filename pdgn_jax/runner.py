@@ -117,6 +117,7 @@ class _Run:
     # other settings, independent of it; its first failure goes to lane_failures.json.
     lane_configs: list[TrainConfig] | None = None
     lane_seeds: list[int] | None = None
+    lane_failures: dict[int, dict] | None = None  # lane_failures.json as read at the start
 
     def init_state(self):
         if self.lane_configs is None:
@@ -217,6 +218,7 @@ def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals, lan
     run = _Run(trainer, config, seeds, run_dir, signals, max_chunks)
     if lanes is not None:
         run.lane_seeds, run.lane_configs = list(lanes[0]), list(lanes[1])
+        run.lane_failures = read_lane_failures(run_dir)
     # Every way out ends in a summary.json or a one-line error: the files close after the
     # handlers below have written the summary, and a late signal cannot cut either short.
     with contextlib.ExitStack() as files:
@@ -380,7 +382,7 @@ def read_lane_failures(run_dir: Path) -> dict[int, dict]:
 def _note_lane_failures(run: _Run, metrics: dict, first_episode: int, losses) -> None:
     """Record each lane's first non-finite value (lane_failures.json, written atomically);
     rows already hold null there, and the lane trains on with the others."""
-    known = read_lane_failures(run.run_dir)
+    known = run.lane_failures
     new = {}
     for s, lane in enumerate(run.seeds):
         if lane in known:
@@ -390,7 +392,8 @@ def _note_lane_failures(run: _Run, metrics: dict, first_episode: int, losses) ->
         if failure:
             new[lane] = {"episode": failure[0], "key": failure[2]}
     if new:
-        merged = {str(k): v for k, v in sorted({**known, **new}.items())}
+        known.update(new)
+        merged = {str(k): v for k, v in sorted(known.items())}
         write_atomic(run.run_dir / LANE_FAILURES, json.dumps(merged, indent=2) + "\n")
 
 

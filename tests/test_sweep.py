@@ -79,7 +79,7 @@ def test_a_bad_point_names_itself():
 
 def test_a_diverged_lane_is_recorded_and_the_others_train_on(tmp_path):
     config = resolve("probe", "pdgn", "smoke")
-    run = _Run(Trainer(config), config, [0, 1, 2], tmp_path, None, None)
+    run = _Run(Trainer(config), config, [0, 1, 2], tmp_path, None, None, lane_failures={})
     ok = np.ones((3, 3), np.float32)
     bad = ok.copy()
     bad[1, 2] = np.nan  # lane 2 at episode 11
