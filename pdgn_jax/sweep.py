@@ -227,11 +227,15 @@ def _check_or_write(sweep: Sweep, out: Path, write_atomic) -> None:
 
 
 def _point_done(point: Path) -> bool:
+    """Finished, or failed on non-finite values (it would fail the same way); a missing or torn
+    summary means "not done": the program trains (or splits) again."""
+    from pdgn_jax.report_runs import UnreadableSummary, read_summary
+
     try:
-        summary = json.loads((point / "summary.json").read_text())
-    except (OSError, json.JSONDecodeError):
+        summary = read_summary(point)
+    except UnreadableSummary:
         return False
-    return summary.get("complete") or summary.get("reason") == "non-finite"
+    return bool(summary.get("complete")) or summary.get("reason") == "non-finite"
 
 
 def _lanes(sweep: Sweep, program: Program) -> tuple[list[int], list[TrainConfig]]:
