@@ -117,6 +117,8 @@ def test_corrupt_checkpoints_are_reported_and_nothing_is_lost(capsys, tmp_path):
     assert not (out / "checkpoints-corrupt").exists()  # nothing moved when none can be read
 
 
+# ~15-30 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(capsys, tmp_path):
     out = tmp_path / "run"
     # an absurd critic step size blows the critic up within a few updates after warm-up

@@ -215,6 +215,8 @@ def test_a_bad_line_before_the_last_is_corruption(capsys, tmp_path):
     assert read_jsonl(path) == ([{"episode": 0}, {"episode": 1}], True)
 
 
+# ~15-30 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_a_corrupt_latest_checkpoint_falls_back_and_orbax_temporaries_go(
     capsys, tmp_path, reference
 ):

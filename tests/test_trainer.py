@@ -134,6 +134,8 @@ def test_learns_the_probe_optimum(algo, multipass, min_reward, max_mean_error):
     assert np.mean(np.abs(params[..., best_kind] - best_param)) <= max_mean_error
 
 
+# ~15-30 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_trains_under_x64_with_a_float64_replay():
     """With jax_enable_x64 on, training runs and the replay holds the env's float64 observations
     and rewards as they were (no downcast to float32); the metrics stay float32 numbers.
@@ -175,6 +177,8 @@ MISSION = {
 }
 
 
+# ~15-30 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_mission_rally_steps_are_not_stored_but_their_rewards_count():
     """During a rally the env drives the agents and ignores their actions: those steps are no
     transitions to learn from, so the replay never holds them (`Trainer.episode` adds the
