@@ -24,7 +24,8 @@ cores the program kept busy, and other processes' load moves it less than the wa
    pdgn_jax/__init__.py) beside the project's setting;
 5. `pdgn sweep`'s case: P = 4 points that differ only in lr_critic (a traced setting) × 5 seeds as
    the 20 lanes of one `train_chunk`, against the P 5-seed runs, one after the other, of one
-   compiled 5-lane program (same shapes; each point's values are its arguments).
+   compiled 5-lane program (same shapes; each point's values are its arguments);
+6. 4 seeds over 1 → 2 → 4 forced host devices (`benchmarks/bench_scaling.py`, a process each).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import bench_scaling  # benchmarks/, beside this script: section 6 (devices)
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -668,6 +670,7 @@ def main() -> None:
         f"throughput | {ratio_sweep:.2f}× | "
         f"{'met' if ratio_sweep >= TARGETS['sweep'] else 'not met'} |",
     ]
+    out += bench_scaling.section(args.quick)
     text = "\n".join(out)
     print("\n" + text)
     if args.out:

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pdgn_jax.config import TrainConfig
+from pdgn_jax.distributed import primary
 from pdgn_jax.errors import UserError
 
 LOCK_NAME = "pdgn.lock"
@@ -56,7 +57,10 @@ def _remove_stale_temporaries(directory: Path, log) -> None:
 
 def write_atomic(path: Path, text: str) -> None:
     """Replace `path` by `text` so that a reader (or a kill) sees the old file or the new one,
-    never a truncated one: write a sibling, fsync it, rename it over, fsync the directory."""
+    never a truncated one: write a sibling, fsync it, rename it over, fsync the directory.
+    In a multi-process run only process 0 writes (distributed.py); the others do nothing."""
+    if not primary():
+        return
     path = Path(path)
     tmp = _temporary(path, os.getpid())
     try:
@@ -88,10 +92,13 @@ class AppendLog:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        # a multi-process run's other processes append nothing (only process 0 writes)
+        self.fd = (
+            os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644) if primary() else None
+        )
 
     def append(self, rows: list[dict]) -> None:
-        if not rows:
+        if not rows or self.fd is None:
             return
         end = os.fstat(self.fd).st_size
         try:
@@ -102,10 +109,12 @@ class AppendLog:
             raise
 
     def sync(self) -> None:
-        os.fsync(self.fd)
+        if self.fd is not None:
+            os.fsync(self.fd)
 
     def close(self) -> None:
-        os.close(self.fd)
+        if self.fd is not None:
+            os.close(self.fd)
 
 
 def read_jsonl(path: Path) -> tuple[list[dict], bool]:
@@ -151,7 +160,11 @@ _held: dict[Path, list] = {}
 @contextlib.contextmanager
 def hold(run_dir: Path, log=print):
     """Hold `run_dir`'s lock (DIR/pdgn.lock, an flock the kernel releases when the owner dies,
-    even by kill -9); a live owner -> UserError naming its pid."""
+    even by kill -9); a live owner -> UserError naming its pid. In a multi-process run process
+    0 holds it for all (the others write nothing)."""
+    if not primary():
+        yield
+        return
     # resolved: two spellings of one directory (a symlink, "..") are one lock
     key = Path(run_dir).resolve()
     if key in _held:
@@ -246,7 +259,10 @@ def summarise(
 
 
 def prepare_run_dir(run_dir: Path, config: TrainConfig, seeds: Sequence[int]) -> None:
-    """A new run directory with its config.json; never overwrites an existing run."""
+    """A new run directory with its config.json; never overwrites an existing run. Process 0's
+    work in a multi-process run (a refusal there stops the others at their first collective)."""
+    if not primary():
+        return
     run_dir = Path(run_dir)
     with hold(run_dir):
         if (run_dir / "config.json").exists():

@@ -17,11 +17,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.config import TrainConfig
+from pdgn_jax.devices import Layout
+from pdgn_jax.distributed import barrier, primary
 from pdgn_jax.errors import Aborted, TrainingFailed, UserError
 from pdgn_jax.progress import Eta, format_eta, progress_bar
 from pdgn_jax.rundir import (
@@ -108,6 +109,7 @@ class _Run:
     run_dir: Path
     signals: _Signals
     max_chunks: int | None
+    layout: Layout  # the lanes over devices and processes (devices.py)
     checkpoints: Checkpoints | None = None
     metrics_log: AppendLog | None = None
     timing_log: AppendLog | None = None
@@ -121,8 +123,8 @@ class _Run:
 
     def init_state(self):
         if self.lane_configs is None:
-            return self.trainer.init(self.seeds)
-        return self.trainer.init(self.lane_seeds, self.lane_configs)
+            return self.layout.init(self.trainer, self.seeds)
+        return self.layout.init(self.trainer, self.lane_seeds, self.lane_configs)
 
     def last_checkpoint(self) -> int | None:
         return None if self.checkpoints is None else self.checkpoints.latest()
@@ -192,6 +194,7 @@ def run_training(
     log=print,
     max_chunks: int | None = None,
     lanes: tuple[list[int], list[TrainConfig]] | None = None,
+    devices: str | int | None = None,
 ) -> dict:
     """Train `config` for every seed (vmapped) into `run_dir`; returns the summary.
 
@@ -201,21 +204,28 @@ def run_training(
 
     `max_chunks` stops after that many compiled chunks as Ctrl-C would (checkpoint, status
     "interrupted"), e.g. for time-sliced jobs; `--resume` continues such a run. The run holds
-    the directory's lock throughout (one process per run directory)."""
+    the directory's lock throughout (one process per run directory).
+
+    `devices` (`--devices N|all`, default all) is how many of this process's devices the lanes
+    are laid out over (devices.py); the results do not depend on it."""
     run_dir = Path(run_dir)
-    with hold(run_dir, log), _Signals() as signals:
-        return _run(config, list(seeds), run_dir, resume, progress, log, max_chunks, signals, lanes)
+    layout = Layout.for_run(len(seeds), devices)
+    if not primary():  # process 0 speaks and writes for a multi-process run
+        log, progress = (lambda *_: None), False
+    with hold(run_dir, log), _Signals() as signals, contextlib.closing(layout):
+        run = _Run(Trainer(config), config, list(seeds), run_dir, signals, max_chunks, layout)
+        return _run(run, resume, progress, log, lanes)
 
 
-def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals, lanes) -> dict:
-    trainer = Trainer(config)
-    mib = trainer.buffer_bytes_per_seed() / 2**20
+def _run(run: _Run, resume, progress, log, lanes) -> dict:
+    config, seeds, run_dir, signals = run.config, run.seeds, run.run_dir, run.signals
+    mib = run.trainer.buffer_bytes_per_seed() / 2**20
     who = f"seeds {seeds}" if lanes is None else f"{len(seeds)} lanes (points × seeds)"
     log(
         f"pdgn: {config.env}/{config.algo} ({config.preset}), {who}, "
-        f"{config.episodes} episodes; replay {mib:.0f} MiB per seed -> {run_dir}"
+        f"{config.episodes} episodes; replay {mib:.0f} MiB per seed; "
+        f"{run.layout.describe()} -> {run_dir}"
     )
-    run = _Run(trainer, config, seeds, run_dir, signals, max_chunks)
     if lanes is not None:
         run.lane_seeds, run.lane_configs = list(lanes[0]), list(lanes[1])
         run.lane_failures = read_lane_failures(run_dir)
@@ -224,6 +234,7 @@ def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals, lan
     with contextlib.ExitStack() as files:
         try:
             status, message, reason = _open_and_train(run, resume, progress, log, files)
+            barrier("pdgn-chunks-done")  # process 0 has appended every row the summary reads
             signals.ignore()  # the chunks are done: a late signal must not lose the summary
             summary = summarise(
                 run_dir,
@@ -277,7 +288,8 @@ def _open_and_train(run: _Run, resume, progress, log, files) -> tuple[str, str, 
     reason). Raises OSError on a failed write, Aborted on a second signal."""
     config, run_dir = run.config, run.run_dir
     state = run.init_state()
-    run.checkpoints = Checkpoints(run_dir, config.ckpt_keep, log=log)
+    # every process saves its own shards (orbax); process 0 tidies cut-short writes
+    run.checkpoints = Checkpoints(run_dir, config.ckpt_keep, log=log if primary() else None)
     _closing(files, run.checkpoints.close)
     metrics_path, timing_path = run_dir / "metrics.jsonl", run_dir / "timing.jsonl"
     rows, torn = read_jsonl(metrics_path)
@@ -312,8 +324,8 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
     while episode < config.episodes and not signals.requested:
         n = min(config.chunk_episodes, config.episodes - episode)
         tic = time.perf_counter()
-        state, metrics = run.trainer.train_chunk(state, n)
-        metrics = jax.device_get(metrics)
+        state, metrics = run.layout.train_chunk(run.trainer, state, n)
+        metrics = run.layout.gather(metrics)
         seconds = time.perf_counter() - tic
         rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
         if run.lane_configs is not None:

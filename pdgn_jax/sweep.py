@@ -189,19 +189,27 @@ def plan(
 
 
 # RUN
-def run_sweep(sweep: Sweep, out: Path, progress: bool = True, log=print) -> str:
+def run_sweep(sweep: Sweep, out: Path, progress: bool = True, log=print, devices=None) -> str:
     """Train every program not yet done into `out`, splitting each into its points' run
-    directories -> "finished" or "interrupted". Rerunning resumes where it stopped."""
+    directories -> "finished" or "interrupted". Rerunning resumes where it stopped. `devices`:
+    `--devices N|all` (devices.py)."""
+    from pdgn_jax.distributed import barrier
     from pdgn_jax.rundir import hold, write_atomic
 
     out = Path(out)
     with hold(out):
         _check_or_write(sweep, out, write_atomic)
     for program in sweep.programs:
-        if all(_point_done(out / sweep.points[i].dir) for i in program.points):
+        # every process decides from the same files: process 0 writes only after all have read
+        barrier(f"pdgn-sweep-{program.index}")
+        with hold(out / program.dir):
+            done = all(_point_done(out / sweep.points[i].dir) for i in program.points)
+            resume = (out / program.dir / "config.json").exists()
+        barrier(f"pdgn-sweep-{program.index}-read")
+        if done:
             log(f"pdgn: sweep program {program.index}: already finished, skipped")
             continue
-        status = _train_program(sweep, program, out, progress, log)
+        status = _train_program(sweep, program, out, progress, log, resume, devices)
         if status == "interrupted":
             return status
         _split_program(sweep, program, out, log)
@@ -245,7 +253,7 @@ def _lanes(sweep: Sweep, program: Program) -> tuple[list[int], list[TrainConfig]
     return [s for _ in program.points for s in seeds], configs
 
 
-def _train_program(sweep: Sweep, program: Program, out: Path, progress, log) -> str:
+def _train_program(sweep: Sweep, program: Program, out: Path, progress, log, resume, devices):
     from pdgn_jax.rundir import hold, load_run_config, prepare_run_dir
     from pdgn_jax.runner import run_training
 
@@ -260,7 +268,6 @@ def _train_program(sweep: Sweep, program: Program, out: Path, progress, log) -> 
         + (f" (in-program axes: {', '.join(swept)})" if swept else "")
     )
     with hold(directory):
-        resume = (directory / "config.json").exists()
         if resume and load_run_config(directory) != (config, lane_ids):
             raise UserError(f"{directory} holds another program; delete {out} to start over")
         if not resume:
@@ -273,6 +280,7 @@ def _train_program(sweep: Sweep, program: Program, out: Path, progress, log) -> 
             progress=progress,
             log=log,
             lanes=(lane_seeds, lane_configs),
+            devices=devices,
         )
     if summary["status"] == "interrupted":
         log("pdgn: sweep interrupted; rerun the same command to continue")

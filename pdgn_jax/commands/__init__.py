@@ -2,7 +2,8 @@
 
 
 def add_run_arguments(parser, what: str) -> None:
-    """The options `train` and `experiment` share: seeds, overrides, progress.
+    """The options `train`, `experiment` and `sweep` share: seeds, overrides, progress, and
+    devices and processes (distributed.py).
 
     --seeds and --first-seed default to None so that `train --resume` can tell that they were
     given (and refuse them) from their defaults, 5 and 0 (see `seed_list`)."""
@@ -17,6 +18,9 @@ def add_run_arguments(parser, what: str) -> None:
         help="override a config field (e.g. episodes=200) or an env setting (env.num_agents=3)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from pdgn_jax.distributed import add_arguments as add_scale_out_arguments
+
+    add_scale_out_arguments(parser)
 
 
 def seed_list(args) -> list[int]:

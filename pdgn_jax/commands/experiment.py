@@ -45,9 +45,11 @@ def table_algorithms(env: str) -> tuple[str, ...]:
 def run(args) -> int:
     from pdgn_jax.commands import report
     from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.distributed import barrier, initialize
     from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
+    initialize(args)  # a multi-process run: before anything touches a device
     seeds = seed_list(args)
     algos = args.algos or table_algorithms(args.env)
     train_sets, env_sets = parse_sets(args.set)
@@ -56,8 +58,11 @@ def run(args) -> int:
     failed = []
     for algo, config in configs.items():
         run_dir = out / algo
+        # every process decides from the same files: process 0 writes only after all have read
+        barrier(f"pdgn-experiment-{algo}")
         with hold(run_dir):
             resume = (run_dir / "config.json").exists()
+            barrier(f"pdgn-experiment-{algo}-read")
             if resume:
                 stored, stored_seeds = load_run_config(run_dir)
                 if stored != config or stored_seeds != seeds:
@@ -81,7 +86,12 @@ def run(args) -> int:
                 prepare_run_dir(run_dir, config, seeds)
             try:
                 summary = run_training(
-                    config, seeds, run_dir, resume=resume, progress=not args.no_progress
+                    config,
+                    seeds,
+                    run_dir,
+                    resume=resume,
+                    progress=not args.no_progress,
+                    devices=args.devices,
                 )
             except TrainingFailed as e:
                 print(f"pdgn: {algo}: failed: {e}; going on with the other algorithms")

@@ -38,8 +38,10 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pdgn_jax import sweep
     from pdgn_jax.config import parse_sets
+    from pdgn_jax.distributed import initialize
     from pdgn_jax.report_sweep import make_sweep_report
 
+    initialize(args)  # a multi-process run: before anything touches a device
     seeds = seed_list(args)
     axes = sweep.parse_axes(args.grid)
     if args.random is None:
@@ -56,7 +58,7 @@ def run(args) -> int:
         f"pdgn: sweep of {len(plan.points)} point(s) × {len(seeds)} seed(s) in "
         f"{len(plan.programs)} program(s) -> {out}"
     )
-    status = sweep.run_sweep(plan, out, progress=not args.no_progress)
+    status = sweep.run_sweep(plan, out, progress=not args.no_progress, devices=args.devices)
     if status == "interrupted":
         return 130
     return 0 if args.no_report else make_sweep_report(out)

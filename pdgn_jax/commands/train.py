@@ -30,9 +30,11 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.distributed import initialize
     from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
+    initialize(args)  # a multi-process run: before anything touches a device
     if args.resume is not None:
         given = [f"--{k.replace('_', '-')}" for k in _FIXED_BY_RUN if getattr(args, k) is not None]
         given += ["--set"] if args.set else []
@@ -56,7 +58,12 @@ def run(args) -> int:
         if args.resume is None:
             prepare_run_dir(run_dir, config, seeds)
         summary = run_training(
-            config, seeds, run_dir, resume=args.resume is not None, progress=not args.no_progress
+            config,
+            seeds,
+            run_dir,
+            resume=args.resume is not None,
+            progress=not args.no_progress,
+            devices=args.devices,
         )
     if summary["status"] == "interrupted":
         return exit_code(summary)

@@ -1,0 +1,70 @@
+"""Lanes over devices (pdgn_jax/devices.py): the same seeds give bitwise the same metrics and
+checkpoints on 1, 2 and 4 (forced host) devices, through a resume on another device count, and
+with padding when the seeds do not divide the devices. Each case runs tests/scale_out_run.py in a
+fresh process (XLA reads the forced device count when it starts)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pdgn_jax.devices import local_devices
+from pdgn_jax.errors import UserError
+
+SCRIPT = Path(__file__).with_name("scale_out_run.py")
+ROOT = SCRIPT.parent.parent
+
+
+def run_script(out: Path, host_devices: int, seeds: int, *runs: str) -> list[Path]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, str(SCRIPT), str(out), *runs]
+    cmd += ["--host-devices", str(host_devices), "--seeds", str(seeds)]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return [out / str(i) for i in range(len(runs))]
+
+
+def assert_same_run(a: Path, b: Path) -> None:
+    """metrics.jsonl byte for byte and every array of the last checkpoint bitwise."""
+    assert (a / "metrics.jsonl").read_bytes() == (b / "metrics.jsonl").read_bytes()
+    x, y = np.load(a / "final.npz"), np.load(b / "final.npz")
+    assert x.files == y.files and len(x.files) > 50  # params, optimiser states, buffers, keys
+    differ = [k for k in x.files if not np.array_equal(x[k], y[k])]
+    assert not differ, f"{len(differ)} arrays differ, e.g. {differ[:3]}"
+
+
+def test_two_devices_and_a_resume_on_one_give_the_one_device_run(tmp_path):
+    one, two_then_one = run_script(tmp_path, 2, 2, "1", "2:1")
+    assert_same_run(one, two_then_one)
+
+
+@pytest.mark.slow  # seven compiles of the chunk, one per device and lanes-per-device shape
+def test_one_two_and_four_devices_train_bitwise_alike(tmp_path):
+    one, two, four_then_two = run_script(tmp_path, 4, 4, "1", "2", "4:2")
+    assert_same_run(one, two)
+    assert_same_run(one, four_then_two)
+
+
+@pytest.mark.slow
+def test_padding_lanes_change_nothing_and_are_dropped(tmp_path):
+    one, two = run_script(tmp_path, 2, 3, "1", "2")  # 3 seeds on 2 devices: one padding lane
+    assert_same_run(one, two)
+    assert {
+        int(line.split('"seed": ')[1].split(",")[0])
+        for line in (two / "metrics.jsonl").read_text().splitlines()
+    } == {0, 1, 2}
+
+
+def test_devices_flag_is_checked_with_one_line():
+    assert local_devices("all") == local_devices(None) == local_devices(str(len(local_devices())))
+    with pytest.raises(UserError, match="--devices 99: this process has"):
+        local_devices("99")
+    with pytest.raises(UserError, match="need at least one"):
+        local_devices("0")
+    with pytest.raises(UserError, match="a number of devices or 'all'"):
+        local_devices("two")
