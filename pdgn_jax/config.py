@@ -101,9 +101,10 @@ class TrainConfig:
     # (lax.map; collection and evaluation stay vmapped), so XLA:CPU sees one seed's 2-D matmuls;
     # "vmap": every matmul batched over seeds, which XLA:CPU runs ~8% slower here (paper config,
     # 2 cores: 5 seeds at 0.99x vs 0.92x the speed of 5 one-seed runs) but an accelerator favours.
-    # Same results up to float rounding; docs/benchmarks/bench_train.md measures both. Under the
-    # "step" schedule "map" runs each seed's whole episode loop in turn (step_schedule.py).
-    seed_axis: str = "map"
+    # "auto": the backend's choice, map on CPU and vmap on GPU/TPU (seed_axis_for). Same results
+    # up to float rounding; docs/benchmarks/bench_train.md measures both. Under the "step"
+    # schedule "map" runs each seed's whole episode loop in turn (step_schedule.py).
+    seed_axis: str = "auto"
     ckpt_every: int = 500  # episodes between checkpoints
     ckpt_keep: int = 3
 
@@ -129,7 +130,7 @@ class TrainConfig:
             "lr_schedule": ("robbins_monro", "constant"),
             "trr_target": ("online", "target"),
             "trr_direction": ("forward", "reverse"),
-            "seed_axis": ("vmap", "map"),
+            "seed_axis": ("auto", "map", "vmap"),
             "update_schedule": ("episode", "step"),
         }
         for name, valid in choices.items():
@@ -218,6 +219,17 @@ class TrainConfig:
     def learns(self) -> bool:
         return self.algo not in FIXED_POLICIES
 
+    def seed_axis_for(self, backend: str) -> str:
+        """The seed axis a program for `backend` (`jax.default_backend()`: "cpu", "gpu", "tpu")
+        is built with: "map" or "vmap" as set; "auto" is "map" on XLA:CPU, where one seed's 2-D
+        matmuls beat batched ones, and "vmap" on an accelerator, built for the batched ones. The
+        one place "auto" is decided: the trainer builds with it, the runner logs it and writes
+        it into timing.jsonl; config.json keeps "auto", so a run directory moves between
+        machines (docs/design.md)."""
+        if self.seed_axis != "auto":
+            return self.seed_axis
+        return "map" if backend == "cpu" else "vmap"
+
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["env_overrides"] = dict(self.env_overrides)
@@ -239,6 +251,14 @@ class TrainConfig:
         config = apply_overrides(cls(), d, "train")
         # JSON turns tuples into lists: restore the env overrides' tuples too
         return dataclasses.replace(config, env_overrides=env_overrides)
+
+
+def same_run(stored: TrainConfig, config: TrainConfig) -> bool:
+    """Whether `config` asks for the run whose config.json holds `stored`: equal in every setting
+    but `seed_axis`, which lays the seeds out in the program and changes no number beyond float
+    rounding. So a run written when "map" was the default, or begun on another backend, goes on
+    under today's "auto"; it keeps its own seed_axis (as `pdgn train --resume` does)."""
+    return dataclasses.replace(stored, seed_axis=config.seed_axis) == config
 
 
 def _tuplify(pairs):

@@ -24,7 +24,7 @@ import jax
 import numpy as np
 
 from envs_jax.core import ConfigError
-from pdgn_jax.config import TrainConfig, parse_value, resolve
+from pdgn_jax.config import TrainConfig, parse_value, resolve, same_run
 from pdgn_jax.errors import UserError
 from pdgn_jax.hparams import structure, traced_names
 
@@ -261,9 +261,12 @@ def _train_program(sweep: Sweep, program: Program, out: Path, progress, log) -> 
     )
     with hold(directory):
         resume = (directory / "config.json").exists()
-        if resume and load_run_config(directory) != (config, lane_ids):
-            raise UserError(f"{directory} holds another program; delete {out} to start over")
-        if not resume:
+        if resume:
+            stored, stored_ids = load_run_config(directory)
+            if not same_run(stored, config) or stored_ids != lane_ids:
+                raise UserError(f"{directory} holds another program; delete {out} to start over")
+            config = stored  # its own seed_axis, as `pdgn train --resume` keeps it
+        else:
             prepare_run_dir(directory, config, lane_ids)
         summary = run_training(
             config,

@@ -68,7 +68,7 @@ class Trainer:
         # program, via sequential_vmap): XLA:CPU runs one seed's 2-D matmuls faster than
         # per-seed batched ones (config.seed_axis).
         updates, step_episode = self._scan_updates, self._step_episode
-        if config.seed_axis == "map":
+        if config.seed_axis_for(jax.default_backend()) == "map":
             updates = jax.custom_batching.sequential_vmap(updates)
             # the "step" schedule's updates sit inside its episode loop: map the whole episode,
             # so each seed's while loop and update cond are real branches (step_schedule.py)

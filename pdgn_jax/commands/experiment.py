@@ -44,7 +44,7 @@ def table_algorithms(env: str) -> tuple[str, ...]:
 
 def run(args) -> int:
     from pdgn_jax.commands import report
-    from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.config import parse_sets, resolve, same_run
     from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
@@ -60,11 +60,12 @@ def run(args) -> int:
             resume = (run_dir / "config.json").exists()
             if resume:
                 stored, stored_seeds = load_run_config(run_dir)
-                if stored != config or stored_seeds != seeds:
+                if not same_run(stored, config) or stored_seeds != seeds:
                     raise UserError(
                         f"{run_dir} holds a run with another config or seeds; "
                         "use another --out, or delete it to start over"
                     )
+                config = stored  # its own seed_axis, as `pdgn train --resume` keeps it
                 summary = _summary(run_dir)
                 if summary.get("complete"):
                     print(f"pdgn: {algo}: already finished in {run_dir}, skipped")
