@@ -14,7 +14,7 @@ import os
 import signal
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import jax
@@ -22,6 +22,7 @@ import numpy as np
 
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.config import TrainConfig
+from pdgn_jax.device import placement, x64_warning
 from pdgn_jax.errors import Aborted, TrainingFailed, UserError
 from pdgn_jax.progress import Eta, format_eta, progress_bar
 from pdgn_jax.rundir import (
@@ -118,6 +119,8 @@ class _Run:
     lane_configs: list[TrainConfig] | None = None
     lane_seeds: list[int] | None = None
     lane_failures: dict[int, dict] | None = None  # lane_failures.json as read at the start
+    # {"backend", "seed_axis"} this process runs with (device.py), in every timing.jsonl row
+    placement: dict = field(default_factory=dict)
 
     def init_state(self):
         if self.lane_configs is None:
@@ -211,11 +214,17 @@ def _run(config, seeds, run_dir, resume, progress, log, max_chunks, signals, lan
     trainer = Trainer(config)
     mib = trainer.buffer_bytes_per_seed() / 2**20
     who = f"seeds {seeds}" if lanes is None else f"{len(seeds)} lanes (points × seeds)"
+    place = placement(config)
+    auto = " (auto)" if config.seed_axis == "auto" else ""
     log(
         f"pdgn: {config.env}/{config.algo} ({config.preset}), {who}, "
-        f"{config.episodes} episodes; replay {mib:.0f} MiB per seed -> {run_dir}"
+        f"{config.episodes} episodes; replay {mib:.0f} MiB per seed; {place['backend']}, "
+        f"seed_axis {place['seed_axis']}{auto} -> {run_dir}"
     )
-    run = _Run(trainer, config, seeds, run_dir, signals, max_chunks)
+    warning = x64_warning()
+    if warning:
+        log(warning)
+    run = _Run(trainer, config, seeds, run_dir, signals, max_chunks, placement=place)
     if lanes is not None:
         run.lane_seeds, run.lane_configs = list(lanes[0]), list(lanes[1])
         run.lane_failures = read_lane_failures(run_dir)
@@ -338,6 +347,7 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
                     "seconds": seconds,
                     "episodes_per_s": n / seconds,
                     "compile": first_chunk,
+                    **run.placement,
                 }
             ]
         )

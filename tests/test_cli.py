@@ -10,9 +10,12 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import pytest
 
+from pdgn_jax import runner
 from pdgn_jax.cli import main
+from pdgn_jax.config import TrainConfig
 
 SMOKE = ["train", "--preset", "smoke", "--seeds", "2", "--no-progress"]
 
@@ -96,6 +99,25 @@ def test_train_resume_and_refuse_to_overwrite(capsys, tmp_path):
     # a finished run resumed is a no-op that keeps every row
     assert main(["train", "--resume", str(out), "--no-progress"]) == 0
     assert (out / "metrics.jsonl").read_text() == before
+
+
+def test_a_run_records_its_backend_and_seed_axis_and_logs_the_x64_warning(
+    capsys, monkeypatch, tmp_path
+):
+    """The start line and every timing.jsonl row name the backend the chunks ran on and the
+    seed axis "auto" became there (device.placement); device.x64_warning's line, when it has
+    one (a GPU under x64), is logged."""
+    monkeypatch.setattr(runner, "x64_warning", lambda: "pdgn: warning: float64 on a GPU")
+    out = tmp_path / "run"
+    assert main([*SMOKE, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    backend = jax.default_backend()
+    axis = TrainConfig().seed_axis_for(backend)  # map on this CPU
+    assert f"; {backend}, seed_axis {axis} (auto) -> {out}" in printed
+    assert "pdgn: warning: float64 on a GPU" in printed
+    rows = [json.loads(r) for r in (out / "timing.jsonl").read_text().splitlines()]
+    assert rows and all(r["backend"] == backend and r["seed_axis"] == axis for r in rows)
+    assert json.loads((out / "config.json").read_text())["seed_axis"] == "auto"
 
 
 def corrupt(checkpoint: Path) -> None:
