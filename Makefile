@@ -17,7 +17,7 @@ RUN    ?=
 ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment report render bench-env bench-train \
-	install-peers install-torch constraints clean FORCE
+	install-peers install-torch install-cuda constraints clean FORCE
 
 # The venv is (re)built when it is missing, when the project's requirements change, and when it
 # runs another Python (major.minor) than the one wanted: PYTHON's when given (`make install
@@ -102,6 +102,17 @@ bench-train: install
 # PyTorch (CPU wheel) for bench-train's side-by-side; kept out of install and test.
 install-torch: install
 	$(PIP) install torch==2.13.0
+
+# The CUDA build of the pinned jax, for an NVIDIA GPU (docs/gpu.md); kept out of install and test.
+# jax[cuda12] under constraints.txt is jax[cuda12]==the pinned version: the extra pins its
+# jax-cuda12-plugin to that version and brings NVIDIA's CUDA wheels (a few GB). CUDA=13 takes
+# the CUDA 13 build, which needs a driver whose `nvidia-smi` shows CUDA Version >= 13.0; Python
+# 3.12's jax 0.12.1 has no CUDA 12 PJRT wheel on PyPI (jax-cuda12-pjrt stops at 0.12.0.1,
+# checked 2026-12-15), so there use CUDA=13. The last line shows whether JAX sees the GPU.
+CUDA ?= 12
+install-cuda: install
+	$(PIP) install -c constraints.txt 'jax[cuda$(CUDA)]'
+	$(PY) -c 'import jax; print("jax", jax.__version__, "backend:", jax.default_backend(), jax.devices())'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

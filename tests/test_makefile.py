@@ -1,5 +1,6 @@
 """`make install` rebuilds a venv that runs another Python than the PYTHON asked for, and does
-nothing when nothing changed (checked with `make -n` on a fake venv: nothing is installed)."""
+nothing when nothing changed; `make install-cuda` adds the CUDA build of the pinned jax, which
+`make install` never does (checked with `make -n` on a fake venv: nothing is installed)."""
 
 import os
 import shutil
@@ -20,10 +21,13 @@ def fake_python(path: Path, version: str) -> Path:
     return path
 
 
-def make_install(venv: Path, *args: str, dry: bool = True) -> subprocess.CompletedProcess:
+def make_install(
+    venv: Path, *args: str, dry: bool = True, target: str = "install"
+) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHON", "MAKEFLAGS", "MAKELEVEL")}
+    env.pop("CUDA", None)  # the Makefile's own default, whatever the caller's shell holds
     env.update(LC_ALL="C", LANG="C")  # make's messages in English, whatever the user's locale
-    argv = ["make", *(["-n"] if dry else []), "install", f"VENV={venv}", *args]
+    argv = ["make", *(["-n"] if dry else []), target, f"VENV={venv}", *args]
     return subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True)
 
 
@@ -61,3 +65,17 @@ def test_install_refuses_a_python_that_does_not_run(tmp_path, venv_311):
     assert done.returncode != 0
     assert f"make: PYTHON={nope} does not run a Python" in done.stderr
     assert (venv_311 / "bin" / "python").exists()
+
+
+def test_install_cuda_adds_the_cuda_build_of_the_pinned_jax(tmp_path, venv_311):
+    """jax[cuda12] under constraints.txt is the pinned jax's CUDA build (its extra pins the
+    plugin to that version); CUDA=13 picks the other build; the venv itself is left as it is."""
+    for args, extra in (((), "cuda12"), (("CUDA=13",), "cuda13")):
+        done = make_install(venv_311, *args, target="install-cuda")
+        out = done.stdout + done.stderr
+        assert done.returncode == 0, out
+        assert f"{venv_311}/bin/python -m pip install -c constraints.txt 'jax[{extra}]'" in out
+        assert "jax.devices()" in out  # and it shows what JAX sees
+        assert "rebuilding" not in out and "-m venv" not in out
+    fresh = dry_install(tmp_path / "new")  # no venv yet: the whole default install
+    assert "-e '.[dev]'" in fresh and "jax[cuda" not in fresh
