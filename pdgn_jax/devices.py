@@ -17,6 +17,10 @@ program once (in parallel threads; on GPUs the persistent compilation cache shar
 
 When the lanes do not divide the devices, the last lane is repeated to fill the last device
 (padding): its copies train like it and are dropped from every output, and the run says so.
+
+Also here: the machine a run compiles for, as the run records it (`placement`: JAX's backend and
+the seed axis `seed_axis="auto"` picks there, in the log's first line and every timing.jsonl
+row), and the one warning an accelerator run under float64 gets (`x64_warning`; docs/gpu.md).
 """
 
 from __future__ import annotations
@@ -27,11 +31,14 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from envs_jax.core import float_dtype
+from pdgn_jax.config import TrainConfig
 from pdgn_jax.errors import UserError
 
 LANE_AXIS = "lanes"
@@ -213,3 +220,28 @@ class Layout:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+
+
+def placement(config: TrainConfig) -> dict[str, str]:
+    """{"backend": "cpu" | "gpu" | "tpu", "seed_axis": "map" | "vmap"}: where a run of `config`
+    compiles on this machine and the seed axis its program is built with there (what
+    `TrainConfig.seed_axis_for` makes of the setting, "auto" included)."""
+    backend = jax.default_backend()
+    return {"backend": backend, "seed_axis": config.seed_axis_for(backend)}
+
+
+def x64_warning() -> str | None:
+    """One line when a GPU or TPU run is under `jax_enable_x64`, else None. The envs, the replay
+    and the rewards are then float64 end to end (SPEC §3: deliberate, the exact-conformance
+    tests need it), and the networks they feed compute in float64 too (their parameters stay
+    float32; every matmul of a smoke chunk is f64), which accelerators run far slower than
+    float32 (no tensor cores; on most GPUs a small fraction of the float32 rate) in twice the
+    memory. A warning, not an error: float64 may be what the user asked for. On CPU, where x64
+    is how the exact comparisons run and the penalty is the vectors' width, nothing is said."""
+    backend = jax.default_backend()
+    if backend == "cpu" or float_dtype() != jnp.float64:
+        return None
+    return (
+        f"pdgn: warning: jax_enable_x64 is on, so the envs, replay and rewards run in float64, "
+        f"which is slow on a {backend.upper()}; unset JAX_ENABLE_X64 to train in float32"
+    )
