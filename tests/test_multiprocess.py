@@ -93,7 +93,8 @@ def test_two_processes_of_two_devices_train_as_one_process_of_four(tmp_path):
     for p, (_, err) in zip(procs, outputs):
         assert p.returncode == 0, err[-3000:]
     assert "4 cpu device(s) over 2 processes" in outputs[0][0] + outputs[0][1]
-    assert outputs[1][0].strip() == ""  # process 1 says nothing: process 0 speaks for the run
+    # process 1 says nothing (process 0 speaks for the run); gloo logs its connections itself
+    assert [line for line in outputs[1][0].splitlines() if line.startswith("pdgn")] == []
 
     assert (single / "metrics.jsonl").read_bytes() == (multi / "metrics.jsonl").read_bytes()
     summary = json.loads((multi / "summary.json").read_text())

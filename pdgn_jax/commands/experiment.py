@@ -45,7 +45,7 @@ def table_algorithms(env: str) -> tuple[str, ...]:
 def run(args) -> int:
     from pdgn_jax.commands import report
     from pdgn_jax.config import parse_sets, resolve, same_run
-    from pdgn_jax.distributed import barrier, initialize
+    from pdgn_jax.distributed import barrier, initialize, primary
     from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
@@ -101,6 +101,8 @@ def run(args) -> int:
         if summary["status"] == "interrupted":
             print("pdgn: experiment interrupted; rerun the same command to continue")
             return exit_code(summary)
+    if not primary():  # process 0 reports for a multi-process run
+        return 1 if failed else 0
     code = 0 if args.no_report else report.make_report(out)
     if failed:
         print(

@@ -38,7 +38,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pdgn_jax import sweep
     from pdgn_jax.config import parse_sets
-    from pdgn_jax.distributed import initialize
+    from pdgn_jax.distributed import initialize, primary
     from pdgn_jax.report_sweep import make_sweep_report
 
     initialize(args)  # a multi-process run: before anything touches a device
@@ -61,4 +61,6 @@ def run(args) -> int:
     status = sweep.run_sweep(plan, out, progress=not args.no_progress, devices=args.devices)
     if status == "interrupted":
         return 130
+    if not primary():  # process 0 reports for a multi-process run
+        return 0
     return 0 if args.no_report else make_sweep_report(out)

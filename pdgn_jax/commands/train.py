@@ -30,7 +30,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pdgn_jax.config import parse_sets, resolve
-    from pdgn_jax.distributed import initialize
+    from pdgn_jax.distributed import initialize, primary
     from pdgn_jax.rundir import hold
     from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
 
@@ -67,6 +67,8 @@ def run(args) -> int:
         )
     if summary["status"] == "interrupted":
         return exit_code(summary)
+    if not primary():  # process 0 speaks for a multi-process run
+        return 0
     finals = ", ".join("-" if v is None else f"{v:.2f}" for v in summary["final_test_reward"])
     success = summary.get("final_test_success")
     if success is not None:
