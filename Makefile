@@ -17,7 +17,7 @@ RUN    ?=
 ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment report render bench-env bench-train \
-	install-peers install-torch constraints clean FORCE
+	bench-engagement-paper install-peers install-torch constraints clean FORCE
 
 # The venv is (re)built when it is missing, when the project's requirements change, and when it
 # runs another Python (major.minor) than the one wanted: PYTHON's when given (`make install
@@ -98,6 +98,11 @@ install-peers: $(PEERS_STAMP)
 # Trainer throughput, GFLOP/s vs a matmul roofline, PyTorch and seeds ratios (docs/benchmarks).
 bench-train: install
 	$(PY) benchmarks/bench_train.py --out docs/benchmarks/bench_train.md
+
+# Engagement at paper scale (Table 2, 60 UAVs): s per episode, compile, FLOPs, memory, and
+# Table 3's 5 × 18 000 episodes projected from them (10-20 min; docs/benchmarks).
+bench-engagement-paper: install
+	$(PY) benchmarks/engagement_paper.py --out docs/benchmarks/engagement_paper.md
 
 # PyTorch (CPU wheel) for bench-train's side-by-side; kept out of install and test.
 install-torch: install
