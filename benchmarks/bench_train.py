@@ -48,7 +48,7 @@ from jax import lax
 import pdgn_jax  # noqa: F401  (first: sets XLA_FLAGS before JAX starts its CPU backend)
 from pdgn_jax.config import TrainConfig, resolve
 from pdgn_jax.hparams import structure
-from pdgn_jax.replay import ReplayBuffer, sample
+from pdgn_jax.replay import add, sample
 from pdgn_jax.trainer import RunnerState, Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -112,10 +112,7 @@ def filled_state(
         cap = seed.buffer.capacity
         index = jnp.arange(cap) % flat.reward.shape[0]
         data = jax.tree.map(lambda x: x[index], flat)
-        size = jnp.asarray(cap, jnp.int32)
-        return seed.replace(
-            buffer=ReplayBuffer(data=data, position=jnp.zeros_like(size), size=size)
-        )
+        return seed.replace(buffer=add(seed.buffer, data, jnp.ones(cap, bool)))
 
     seeds_state = jax.jit(jax.vmap(one))(state.seeds)
     return state.replace(seeds=seeds_state, episode=jnp.asarray(trainer.config.warmup_episodes))

@@ -25,6 +25,10 @@ PAPER = {
     "epoch": 5,
     "batch_size": 512,
     "buffer_size": 100_000,
+    # each observation kept once: 1.25 frames per transition (3.2 -> 2.0 GiB per seed, results
+    # unchanged). Enough here: an episode stores >= 15 steps (900 target HP, <= 60 hits per
+    # step) in <= 3 runs (mission rallies), at most 1/5 run per step (replay_memory.md)
+    "replay_min_run": 4,
     "lr_critic": 5e-3,
     "lr_actor": 5e-4,
     "eps_start": 1.0,

@@ -39,6 +39,12 @@ class TrainConfig:
     epoch: int = 5  # gradient steps after every episode past warm-up ("episode" schedule)
     batch_size: int = 512  # S, transitions (each holds all N agents)
     buffer_size: int = 100_000  # transitions per seed
+    # The replay keeps each observation once (o′ is the next stored step's o) in a ring of
+    # ~buffer_size·(1 + 1/replay_min_run) frames (replay.py): 1 holds any episodes; k holds runs
+    # (an episode's stored steps, or its part between mission rallies) of >= k steps, and
+    # shorter ones while rare; past that the run stops with a one-line error. Memory only:
+    # results are the same bits whatever it is.
+    replay_min_run: int = 1
     # When the gradient steps happen. "episode" (Algorithm 1): collect a whole max_steps episode,
     # then `epoch` steps. "step" (Bester et al.): one gradient step after every env step once the
     # replay holds max(warmup_transitions, batch_size) transitions (and past warmup_episodes),
@@ -141,7 +147,7 @@ class TrainConfig:
                 raise ConfigError(f"{f.name}={value} must be a finite number")
         positive = ["episodes", "epoch", "batch_size", "buffer_size", "eval_every"]
         positive += ["eval_episodes", "chunk_episodes", "ckpt_every", "ckpt_keep", "n_heads"]
-        positive += ["encoder_out", "conv_hidden"]
+        positive += ["encoder_out", "conv_hidden", "replay_min_run"]
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}={getattr(self, name)} must be >= 1")

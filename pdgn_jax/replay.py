@@ -3,12 +3,34 @@
 A transition holds all N agents of one env step: (O, A, X, C, R, O′) of Algorithm 1 plus the
 terminal flag. One graph C_t is stored per transition and reused for o′ in the TD target and in TRR
 (the topological stability constraint, §3.3).
+
+Observations are most of the bytes (engagement paper: o and o′ are 2.9 of 3.2 GiB per seed), and
+a step's o′ is the next step's o. So they live in a ring of their own, of observation *frames*: a
+transition keeps the frame of its o, and its o′ is the frame after it. A stored step whose o is
+bitwise the last frame written (the o′ of the step stored just before it: the next step of the
+same episode) shares that frame; any other (an episode's first step, the first step after a
+mission rally) starts a *run* and writes two. `sample` and `data` rebuild, bit for bit, the
+transitions that were added: sharing is decided on the bits themselves, so it is exact whatever
+the caller adds.
+
+The frames wrap around like the slots, oldest first. A run of k stored steps takes k + 1
+frames, and `capacity` consecutive stored steps meet at most ⌈capacity/min_run⌉ + 1 runs of
+min_run steps or more: a ring of capacity + ⌈capacity/min_run⌉ + 1 frames holds whatever the
+slots hold. min_run = 1 holds any episodes (two frames per step, the bytes of storing o and o′
+apart); a larger one holds runs of at least min_run steps, and shorter ones while they are rare
+enough. Beyond that, `add` would overwrite frames that stored transitions still read: it sets
+`overflowed` (which stays set; the runner then stops the run) rather than hand out a wrong o′.
+
+Neighbour indices are stored in the narrowest integer type that holds an agent index.
 """
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 
@@ -25,52 +47,155 @@ class Transition:
     terminal: jax.Array  # bool        a true termination (no bootstrap); time limits are not
 
 
+OBSERVATIONS = ("obs", "next_obs")  # kept in `frames`; the other fields slot by slot
+
+
 @struct.dataclass
 class ReplayBuffer:
-    data: Transition  # every leaf has a leading [capacity] axis
+    frames: jax.Array  # f[F, N, obs_dim]: the observations, a ring of F frames
+    # i32[capacity]: the count of each slot's o frame, modulo _period(F) (a multiple of F), so
+    # its place is obs_frame % F; its o′ is the frame after it
+    obs_frame: jax.Array
+    slots: dict  # the other Transition fields, [capacity, ...] each; neighbors narrowed
     position: jax.Array  # i32, next slot to write
     size: jax.Array  # i32, filled slots (≤ capacity)
+    written: jax.Array  # i32, frames written, modulo _period(F)
+    overflowed: jax.Array  # bool: a frame that a stored transition reads was overwritten
 
     @property
     def capacity(self) -> int:
-        return self.data.reward.shape[0]
+        return self.obs_frame.shape[-1]
+
+    @property
+    def num_frames(self) -> int:
+        return self.frames.shape[-3]
+
+    @property
+    def data(self) -> Transition:
+        """Every slot as `sample` reads it, with the buffer's leading axes (e.g. [seeds]); slots
+        from `size` on hold no transition. A copy of the whole buffer: for tests and
+        inspection, not for the training loop."""
+
+        def read(buffer):
+            return _transitions(buffer, jnp.arange(buffer.capacity))
+
+        for _ in range(np.ndim(self.position)):
+            read = jax.vmap(read)
+        return read(self)
 
     def nbytes(self) -> int:
-        return sum(x.nbytes for x in jax.tree.leaves(self.data))
+        return sum(x.nbytes for x in jax.tree.leaves(self))
 
 
-def init_buffer(example: Transition, capacity: int) -> ReplayBuffer:
-    """An empty buffer shaped like `example` (one unbatched transition)."""
-    data = jax.tree.map(lambda x: jnp.zeros((capacity, *x.shape), x.dtype), example)
-    return ReplayBuffer(data=data, position=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32))
+def _period(num_frames: int) -> int:
+    """The frame counter's modulus: a multiple of F (so count % F is the frame's place) with
+    room below 2**31 for the counts one add advances it by."""
+    return num_frames * (2**30 // num_frames)
 
 
-def buffer_bytes(example: Transition, capacity: int) -> int:
-    """Memory of a buffer of `capacity` transitions shaped like `example`, without allocating."""
-    return capacity * sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(example))
+def _index_dtype(num_agents: int):
+    return next(t for t in (jnp.int8, jnp.int16, jnp.int32) if num_agents <= jnp.iinfo(t).max + 1)
+
+
+def init_buffer(example: Transition, capacity: int, min_run: int = 1) -> ReplayBuffer:
+    """An empty buffer shaped like `example` (one unbatched transition), its frame ring sized
+    for runs of `min_run` stored steps (module docstring)."""
+    num_frames = capacity + math.ceil(capacity / min_run) + 1
+    if num_frames > 2**30:
+        raise ValueError(f"a replay of {capacity} transitions needs more than 2**30 frames")
+    slots = {
+        k: jnp.zeros((capacity, *x.shape), x.dtype)
+        for k, x in vars(example).items()
+        if k not in OBSERVATIONS
+    }
+    slots["neighbors"] = slots["neighbors"].astype(_index_dtype(example.obs.shape[0]))
+    zero = jnp.zeros((), jnp.int32)
+    return ReplayBuffer(
+        frames=jnp.zeros((num_frames, *example.obs.shape), example.obs.dtype),
+        obs_frame=jnp.zeros((capacity,), jnp.int32),
+        slots=slots,
+        position=zero,
+        size=zero,
+        written=zero,
+        overflowed=jnp.zeros((), bool),
+    )
+
+
+def buffer_bytes(example: Transition, capacity: int, min_run: int = 1) -> int:
+    """Memory of `init_buffer(example, capacity, min_run)`, from its shapes (nothing allocated)."""
+    shapes = jax.eval_shape(lambda: init_buffer(example, capacity, min_run))
+    return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(shapes))
+
+
+def _same_bits(a: jax.Array, b: jax.Array) -> jax.Array:
+    """bool[T]: a[t] and b[t] hold the same bits (not ==: -0.0 is not 0.0, a NaN is itself)."""
+    bits = jnp.dtype(f"uint{8 * a.dtype.itemsize}")
+    a, b = jax.lax.bitcast_convert_type(a, bits), jax.lax.bitcast_convert_type(b, bits)
+    return jnp.all((a == b).reshape(a.shape[0], -1), axis=1)
 
 
 def add(buffer: ReplayBuffer, batch: Transition, valid: jax.Array) -> ReplayBuffer:
     """Append the transitions of `batch` (leading axis T) whose `valid` bool[T] is set, in order,
     wrapping around; invalid ones (steps after an episode terminated) are dropped."""
-    cap = buffer.capacity
+    cap, num_frames, period = buffer.capacity, buffer.num_frames, _period(buffer.num_frames)
     valid = valid.astype(jnp.int32)
     # int32 counters also under x64, where sums of int32 default to int64
     offset = jnp.cumsum(valid, dtype=jnp.int32) - valid  # rank of each valid step among the valid
-    slots = (buffer.position + offset) % cap
-    slots = jnp.where(valid > 0, slots, cap)  # out of range -> dropped by mode="drop"
     count = jnp.sum(valid, dtype=jnp.int32)
     # More valid steps than slots: keep only the last `cap` so the newest data wins.
-    slots = jnp.where(offset >= count - cap, slots, cap)
-    data = jax.tree.map(lambda d, x: d.at[slots].set(x, mode="drop"), buffer.data, batch)
+    kept = (valid > 0) & (offset >= count - cap)
+    slot = jnp.where(kept, (buffer.position + offset) % cap, cap)  # out of range -> dropped
+
+    # FRAMES: a kept step continues a run when its o is bitwise the frame written before it,
+    # the o′ of the kept step before it (or, for the first, the buffer's last frame)
+    obs, next_obs = (getattr(batch, k).astype(buffer.frames.dtype) for k in OBSERVATIONS)
+    steps = jnp.arange(valid.shape[0], dtype=jnp.int32)
+    last_kept = jax.lax.cummax(jnp.where(kept, steps, -1))
+    before = jnp.concatenate([jnp.full((1,), -1, jnp.int32), last_kept[:-1]])
+    last_frame = buffer.frames[(buffer.written - 1) % num_frames]
+    previous = jnp.where((before >= 0)[:, None, None], next_obs[jnp.maximum(before, 0)], last_frame)
+    starts = kept & ~_same_bits(obs, previous)
+    used = kept.astype(jnp.int32) + starts.astype(jnp.int32)  # frames each step writes
+    next_frame = (buffer.written + jnp.cumsum(used, dtype=jnp.int32) - 1) % period
+    obs_frame = (next_frame - 1) % period
+    frames = buffer.frames.at[jnp.where(starts, obs_frame % num_frames, num_frames)].set(
+        obs, mode="drop"
+    )
+    frames = frames.at[jnp.where(kept, next_frame % num_frames, num_frames)].set(
+        next_obs, mode="drop"
+    )
+
+    written = (buffer.written + jnp.sum(used, dtype=jnp.int32)) % period
+    position = (buffer.position + count) % cap
+    size = jnp.minimum(buffer.size + count, cap)
+    stamps = buffer.obs_frame.at[slot].set(obs_frame, mode="drop")
+    # the stored transitions read the frames from the oldest one's o on: all must still be there
+    oldest = jnp.where(size == cap, position, 0)
+    overflowed = buffer.overflowed | ((written - stamps[oldest]) % period > num_frames)
     return ReplayBuffer(
-        data=data,
-        position=(buffer.position + count) % cap,
-        size=jnp.minimum(buffer.size + count, cap),
+        frames=frames,
+        obs_frame=stamps,
+        slots={
+            k: d.at[slot].set(getattr(batch, k).astype(d.dtype), mode="drop")
+            for k, d in buffer.slots.items()
+        },
+        position=position,
+        size=size,
+        written=written,
+        overflowed=overflowed,
+    )
+
+
+def _transitions(buffer: ReplayBuffer, index: jax.Array) -> Transition:
+    at = buffer.obs_frame[index] % buffer.num_frames
+    slots = {k: v[index] for k, v in buffer.slots.items()}
+    slots["neighbors"] = slots["neighbors"].astype(jnp.int32)
+    return Transition(
+        obs=buffer.frames[at], next_obs=buffer.frames[(at + 1) % buffer.num_frames], **slots
     )
 
 
 def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Transition:
     """`batch_size` transitions uniformly with replacement from the filled slots (O(batch))."""
     index = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
-    return jax.tree.map(lambda d: d[index], buffer.data)
+    return _transitions(buffer, index)

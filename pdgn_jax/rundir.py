@@ -210,8 +210,8 @@ def summarise(
     reason: str | None = None,
 ) -> dict:
     """summary.json (written atomically) from what metrics.jsonl holds. `reason` says why a
-    failed run failed: "non-finite" (deterministic: it would fail again) or "write-error"
-    (free space and resume)."""
+    failed run failed: "non-finite" (deterministic: it would fail again), "replay-overflow"
+    (replay_min_run too large for its episodes) or "write-error" (free space and resume)."""
     rows = read_rows(run_dir / "metrics.jsonl")
     done = 1 + max((r["episode"] for r in rows), default=-1)
     finals, successes, final_episode = [], [], None

@@ -316,6 +316,15 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
         metrics = jax.device_get(metrics)
         seconds = time.perf_counter() - tic
         rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
+        # a replay out of frames has handed out wrong o′ since (replay.py): stop, keep nothing
+        if np.any(jax.device_get(state.seeds.buffer.overflowed)):
+            return (
+                "failed",
+                f"the replay ran out of observation frames in episodes {episode}-{episode + n - 1}"
+                f" (runs of consecutive stored steps shorter than replay_min_run="
+                f"{config.replay_min_run} holds); train again with a smaller replay_min_run",
+                "replay-overflow",
+            )
         if run.lane_configs is not None:
             _note_lane_failures(run, metrics, episode, losses)
             failure = None

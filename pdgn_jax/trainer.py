@@ -118,12 +118,15 @@ class Trainer:
         return self.config.buffer_size if self.config.learns else 1
 
     def buffer_bytes_per_seed(self) -> int:
-        return buffer_bytes(self.example_transition(), self.buffer_capacity)
+        return buffer_bytes(
+            self.example_transition(), self.buffer_capacity, self.config.replay_min_run
+        )
 
     def init_seed(self, key: jax.Array) -> SeedState:
         """Independent streams per seed: init and the run's stream are split from the seed key."""
         k_init, k_run = jax.random.split(key)
-        buffer = init_buffer(self.example_transition(), self.buffer_capacity)
+        example, min_run = self.example_transition(), self.config.replay_min_run
+        buffer = init_buffer(example, self.buffer_capacity, min_run)
         return SeedState(agent=self.agent.init(k_init), buffer=buffer, key=k_run)
 
     def init(self, seeds: Sequence[int], configs: Sequence[TrainConfig] | None = None):

@@ -3,12 +3,15 @@ elements (a single-agent env's neighbour slots, i32[B, 1, 0]; orbax refuses to s
 they are stored as one placeholder element and rebuilt from the template on restore), and the
 summary's success rate (Goal's P(goal))."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import struct
 
 from pdgn_jax.checkpoint import Checkpoints
+from pdgn_jax.errors import UserError
+from pdgn_jax.replay import Transition, init_buffer
 
 
 @struct.dataclass
@@ -35,6 +38,59 @@ def test_zero_size_leaves_survive_save_and_restore(tmp_path):
     assert got.neighbors.shape == (4, 1, 0) and got.neighbors.dtype == jnp.int32
     assert got.mask.shape == (4, 1, 0) and got.mask.dtype == bool
     np.testing.assert_array_equal(got.weights, state.weights)
+    ckpt.close()
+
+
+@struct.dataclass
+class ReplayBefore:
+    """The replay's layout before it kept each observation once: every field in every slot."""
+
+    data: Transition
+    position: jnp.ndarray
+    size: jnp.ndarray
+
+
+@struct.dataclass
+class Seeds:
+    agent: dict
+    buffer: object
+
+
+@struct.dataclass
+class State:
+    seeds: Seeds
+    episode: jnp.ndarray
+
+
+def test_a_checkpoint_of_the_replay_before_frames_is_refused_in_one_line(tmp_path):
+    """Checkpoints hold the replay: one written with the layout before the frame ring does not
+    restore into today's state; it is refused like any checkpoint of another config. Its agents
+    (all that `pdgn render` reads) still restore."""
+    example = Transition(
+        obs=jnp.zeros((2, 3)),
+        action=jnp.zeros((2,), jnp.int32),
+        kind=jnp.zeros((2,), jnp.int32),
+        param=jnp.zeros((2, 2)),
+        neighbors=jnp.zeros((2, 1), jnp.int32),
+        neighbor_mask=jnp.zeros((2, 1), bool),
+        reward=jnp.zeros((2,)),
+        next_obs=jnp.zeros((2, 3)),
+        terminal=jnp.zeros((), bool),
+    )
+    zero, agent = jnp.zeros((), jnp.int32), {"w": jnp.arange(3.0)}
+    data = jax.tree.map(lambda x: jnp.zeros((4, *x.shape), x.dtype), example)
+    before = ReplayBefore(data=data, position=zero, size=zero)
+    ckpt = Checkpoints(tmp_path, 2)
+    ckpt.save(3, State(seeds=Seeds(agent=agent, buffer=before), episode=zero + 3))
+    like = State(
+        seeds=Seeds(agent={"w": jnp.zeros(3)}, buffer=init_buffer(example, 4)), episode=zero
+    )
+    with pytest.raises(UserError, match="does not match this run's config") as error:
+        ckpt.restore(like)
+    assert "\n" not in str(error.value)
+    agents, episode = ckpt.restore_agents(like)
+    np.testing.assert_array_equal(agents["w"], agent["w"])
+    assert episode == 3
     ckpt.close()
 
 

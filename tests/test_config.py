@@ -35,6 +35,7 @@ def smoke(**sets) -> TrainConfig:
         ("gamma=1", "gamma=1.0: need 0 < gamma < 1"),
         ("tau=0", "tau=0.0 must be > 0.0 and <= 1.0"),
         ("encoder_out=0", "encoder_out=0 must be >= 1"),
+        ("replay_min_run=0", "replay_min_run=0 must be >= 1"),
         ("policy_hidden=16,0", "policy_hidden=(16, 0): every layer width must be >= 1"),
         ("dqn_bins=1", "dqn_bins=1 must be >= 2"),
         ("warmup_episodes=-1", "warmup_episodes=-1 must be >= 0"),

@@ -355,6 +355,23 @@ def test_a_nan_evaluation_stops_the_run_like_a_nan_loss():
     assert _first_failure(metrics, 3, [7, 8], ("critic_loss",), config) == (4, 7, "critic_loss")
 
 
+# a whole-program compile of its own: slow suite
+@pytest.mark.slow
+def test_a_replay_too_small_for_its_episodes_stops_the_run_in_one_line(capsys, tmp_path):
+    """60 slots of spread's 25-step episodes hold 3 runs (episodes) from the third episode on:
+    a frame ring sized for runs of 60 steps (replay.py) runs out there, and the run stops saying
+    which setting to lower rather than train on wrong observations; the chunks before stand.
+    Sized for runs of 25, the same run trains on."""
+    sets = ["--set", "buffer_size=60", "chunk_episodes=1"]
+    out = tmp_path / "run"
+    argv = [*SMOKE, "--out", str(out), *sets, "replay_min_run=60"]
+    one_line_error(capsys, argv, "smaller replay_min_run")
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["status"], summary["reason"]) == ("failed", "replay-overflow")
+    assert "episodes 2-2" in summary["message"] and summary["episodes_done"] == 2
+    assert main([*SMOKE, "--out", str(tmp_path / "fits"), *sets, "replay_min_run=25"]) == 0
+
+
 def test_a_failed_run_does_not_block_the_experiment(capsys, tmp_path):
     out = tmp_path / "exp"
     argv = [
