@@ -209,12 +209,19 @@ class Layout:
 
     def gather(self, metrics: dict) -> dict:
         """Every process's copy of the chunk metrics, as numpy f[episodes, lanes] (the padding
-        dropped): device_get in one process, an all-gather over processes otherwise."""
+        dropped)."""
+        return {k: v[:, : self.lanes] for k, v in self._everywhere(metrics).items()}
+
+    def gather_lanes(self, x) -> np.ndarray:
+        """Every process's copy of a per-lane state array (lanes first), the padding dropped."""
+        return self._everywhere(x)[: self.lanes]
+
+    @staticmethod
+    def _everywhere(tree):
+        """As numpy on every process: device_get in one, an all-gather over several."""
         if jax.process_count() == 1:
-            full = jax.device_get(metrics)
-        else:
-            full = multihost_utils.process_allgather(metrics, tiled=True)
-        return {k: np.asarray(v)[:, : self.lanes] for k, v in full.items()}
+            return jax.tree.map(np.asarray, jax.device_get(tree))
+        return jax.tree.map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
 
     def close(self) -> None:
         if self._pool is not None:

@@ -337,7 +337,7 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
         seconds = time.perf_counter() - tic
         rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
         # a replay out of frames has handed out wrong o′ since (replay.py): stop, keep nothing
-        if np.any(jax.device_get(state.seeds.buffer.overflowed)):
+        if np.any(run.layout.gather_lanes(state.seeds.buffer.overflowed)):
             return (
                 "failed",
                 f"the replay ran out of observation frames in episodes {episode}-{episode + n - 1}"
