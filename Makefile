@@ -17,11 +17,7 @@ RUN    ?=
 ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment report render bench-env bench-train \
-<<<<<<< HEAD
-	install-peers install-torch install-cuda constraints clean FORCE
-=======
-	bench-engagement-paper install-peers install-torch constraints clean FORCE
->>>>>>> fix-engpaper
+	bench-engagement-paper install-peers install-torch install-cuda constraints clean FORCE
 
 # The venv is (re)built when it is missing, when the project's requirements change, and when it
 # runs another Python (major.minor) than the one wanted: PYTHON's when given (`make install
