@@ -105,7 +105,7 @@ def test_a_run_records_its_backend_and_seed_axis_and_logs_the_x64_warning(
     capsys, monkeypatch, tmp_path
 ):
     """The start line and every timing.jsonl row name the backend the chunks ran on and the
-    seed axis "auto" became there (device.placement); device.x64_warning's line, when it has
+    seed axis "auto" became there (devices.placement); devices.x64_warning's line, when it has
     one (a GPU under x64), is logged."""
     monkeypatch.setattr(runner, "x64_warning", lambda: "pdgn: warning: float64 on a GPU")
     out = tmp_path / "run"
@@ -113,7 +113,10 @@ def test_a_run_records_its_backend_and_seed_axis_and_logs_the_x64_warning(
     printed = capsys.readouterr().out
     backend = jax.default_backend()
     axis = TrainConfig().seed_axis_for(backend)  # map on this CPU
-    assert f"; {backend}, seed_axis {axis} (auto) -> {out}" in printed
+    assert (
+        f"; {backend}, seed_axis {axis} (auto), 1 {backend} device(s), 2 lane(s) each -> {out}"
+        in printed
+    )
     assert "pdgn: warning: float64 on a GPU" in printed
     rows = [json.loads(r) for r in (out / "timing.jsonl").read_text().splitlines()]
     assert rows and all(r["backend"] == backend and r["seed_axis"] == axis for r in rows)

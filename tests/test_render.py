@@ -113,6 +113,8 @@ def test_cli_spread_writes_the_gif_and_still(spread_run, capsys):
         assert im.size == (880, 616)  # 110 dpi
 
 
+# ~15-40 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_cli_engagement_scripted_run(scripted_run, tmp_path, capsys):
     path, config, _ = scripted_run
     gif = tmp_path / "scripted.gif"

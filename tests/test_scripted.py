@@ -88,6 +88,8 @@ def _small_mission_env():
     )
 
 
+# ~15-40 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_scripted_destroys_targets_without_wasting_shots():
     out = evaluate(_small_mission_env(), KEY, 4)
     assert out["targets_destroyed"] >= 0.75 and out["episode_length"] < 150

@@ -93,7 +93,7 @@ def test_experiment_resumes_an_old_run_with_its_own_seed_axis(tmp_path, monkeypa
     prepare_run_dir(out / "pdgn", config, [0])
     trained = []
 
-    def run_training(config, seeds, run_dir, resume, progress):
+    def run_training(config, seeds, run_dir, resume, progress, **_):
         trained.append((config.seed_axis, resume))
         return {"status": "finished"}
 
@@ -116,5 +116,7 @@ def test_a_sweep_program_stored_with_map_resumes_with_it(tmp_path, monkeypatch):
         return {"status": "finished"}
 
     monkeypatch.setattr(runner, "run_training", run_training)
-    assert sweep._train_program(plan, program, tmp_path, False, lambda line: None) == "finished"
+    resume = (tmp_path / program.dir / "config.json").exists()  # as run_sweep decides it
+    done = sweep._train_program(plan, program, tmp_path, False, lambda line: None, resume, None)
+    assert done == "finished"
     assert trained == [("map", True)]

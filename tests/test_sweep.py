@@ -12,6 +12,7 @@ from pdgn_jax import sweep
 from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
 from pdgn_jax.config import resolve
+from pdgn_jax.devices import Layout
 from pdgn_jax.errors import UserError
 from pdgn_jax.hparams import structure, traced_names
 from pdgn_jax.runner import _note_lane_failures, _Run, read_lane_failures
@@ -79,7 +80,8 @@ def test_a_bad_point_names_itself():
 
 def test_a_diverged_lane_is_recorded_and_the_others_train_on(tmp_path):
     config = resolve("probe", "pdgn", "smoke")
-    run = _Run(Trainer(config), config, [0, 1, 2], tmp_path, None, None, lane_failures={})
+    layout = Layout.for_run(3)
+    run = _Run(Trainer(config), config, [0, 1, 2], tmp_path, None, None, layout, lane_failures={})
     ok = np.ones((3, 3), np.float32)
     bad = ok.copy()
     bad[1, 2] = np.nan  # lane 2 at episode 11
@@ -98,6 +100,8 @@ def _leaves(tree):
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
 
+# ~15-40 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_lanes_of_one_program_train_bitwise_as_their_configs_alone():
     """The trainer level of the guarantee (the CLI test below is slow): seed 0 of two configs
     that differ in traced settings, as two lanes of one program and the second one alone."""
