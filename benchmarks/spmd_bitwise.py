@@ -77,7 +77,9 @@ def shard_mapped():
         return Trainer.train_chunk.__wrapped__(trainer, local, EPISODES)
 
     spec = specs(state)
-    chunk = jax.shard_map(body, mesh=mesh, in_specs=(spec,), out_specs=(spec, P(None, "lanes")))
+    out_specs = (spec, P(None, "lanes"))
+    # check_vma off: the scan carries the replicated episode counter beside per-device lanes
+    chunk = jax.shard_map(body, mesh=mesh, in_specs=(spec,), out_specs=out_specs, check_vma=False)
     return arrays(*jax.jit(chunk)(state))
 
 

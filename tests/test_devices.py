@@ -38,6 +38,8 @@ def assert_same_run(a: Path, b: Path) -> None:
     assert not differ, f"{len(differ)} arrays differ, e.g. {differ[:3]}"
 
 
+@pytest.mark.slow  # three compiles of the chunk in a fresh process (~80 s): the default suite
+# keeps the layout's own check below
 def test_two_devices_and_a_resume_on_one_give_the_one_device_run(tmp_path):
     one, two_then_one = run_script(tmp_path, 2, 2, "1", "2:1")
     assert_same_run(one, two_then_one)
@@ -68,3 +70,46 @@ def test_devices_flag_is_checked_with_one_line():
         local_devices("0")
     with pytest.raises(UserError, match="a number of devices or 'all'"):
         local_devices("two")
+
+
+LAYOUT_PROBE = """
+import os
+os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+import jax, jax.numpy as jnp, numpy as np
+from flax import struct
+from pdgn_jax.devices import Layout
+
+@struct.dataclass
+class State:
+    seeds: jax.Array
+    episode: jax.Array
+    hparams: dict
+
+class Counter:  # a trainer whose lanes are their seeds, each step adding the lane's own rate
+    config = None
+    def init(self, seeds, configs):
+        return State(jnp.asarray(seeds, jnp.float32), jnp.zeros((), jnp.int32),
+                     {"rate": jnp.asarray([2.0 * s for s in seeds], jnp.float32)})
+    def train_chunk(self, state, n):
+        steps = state.seeds[None, :] + state.hparams["rate"] * jnp.arange(1, n + 1)[:, None]
+        return state.replace(seeds=steps[-1], episode=state.episode + n), {"x": steps}
+
+layout = Layout(jax.devices(), 3)
+state = layout.init(Counter(), [0, 1, 2])
+assert state.seeds.shape == (4,) and len(state.seeds.sharding.device_set) == 2
+state, metrics = layout.train_chunk(Counter(), state, 2)
+x = layout.gather(metrics)["x"]
+assert x.shape == (2, 3), x.shape  # the padding lane is dropped
+np.testing.assert_array_equal(x, [[0, 3, 6], [0, 5, 10]])
+np.testing.assert_array_equal(layout.gather_lanes(state.seeds), [0, 5, 10])
+assert int(state.episode) == 2 and "1 padding lane" in layout.describe()
+print("ok")
+"""
+
+
+def test_layout_lays_lanes_over_two_devices_pads_and_drops_the_padding():
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, "-c", LAYOUT_PROBE], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]

@@ -372,6 +372,8 @@ def test_a_replay_too_small_for_its_episodes_stops_the_run_in_one_line(capsys, t
     assert main([*SMOKE, "--out", str(tmp_path / "fits"), *sets, "replay_min_run=25"]) == 0
 
 
+# ~25 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_a_failed_run_does_not_block_the_experiment(capsys, tmp_path):
     out = tmp_path / "exp"
     argv = [
