@@ -26,24 +26,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))  # bester_helpers, when run as a script
 
 from bester_helpers import Countdown, bester_config  # noqa: E402
+from engagement_helpers import MISSION  # noqa: E402
 
 from pdgn_jax.config import resolve  # noqa: E402
 from pdgn_jax.trainer import Trainer  # noqa: E402
 
-# a mission engagement in which random agents destroy targets within a few steps (rallies)
-MISSION = {
-    "mission": True,
-    "rally_steps": 3,
-    "num_agents": 4,
-    "num_targets": 2,
-    "target_hp": (1, 1),
-    "demand": (1, 1),
-    "num_obstacles": 0,
-    "map_size": 16.0,
-    "spawn_box": 4.0,
-    "target_spawn_dist": 2.0,
-    "max_steps": 30,
-}
 TINY = {"episodes": 6, "warmup_episodes": 2, "epoch": 2, "chunk_episodes": 3, "eval_every": 3}
 
 

@@ -9,6 +9,21 @@ import envs_jax
 from envs_jax import HybridAction
 
 KEY = jax.random.PRNGKey(0)
+# env settings of a tiny mission engagement in which uniformly random agents destroy targets
+# within a few steps (rallies): tests/test_trainer.py, tests/bitwise_cases.py
+MISSION = {
+    "mission": True,
+    "rally_steps": 3,
+    "num_agents": 4,
+    "num_targets": 2,
+    "target_hp": (1, 1),
+    "demand": (1, 1),
+    "num_obstacles": 0,
+    "map_size": 16.0,
+    "spawn_box": 4.0,
+    "target_spawn_dist": 2.0,
+    "max_steps": 30,
+}
 # A tiny, deterministic env for constructed states: targets do not random-walk.
 SMALL = dict(
     num_agents=6,

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from engagement_helpers import MISSION
 
 from pdgn_jax.config import resolve
 from pdgn_jax.replay import add, init_buffer
@@ -159,22 +160,6 @@ def test_trains_under_x64_with_a_float64_replay():
         assert np.isnan(metrics["trr_loss"]).all()  # P-DGN-R: no TRR term, before or after
         assert np.isfinite(metrics["test_reward"][-1]).all()
     assert jnp.zeros(()).dtype == jnp.float32  # x64 did not leak into later tests
-
-
-# a tiny mission engagement in which uniformly random agents destroy targets within a few steps
-MISSION = {
-    "mission": True,
-    "rally_steps": 3,
-    "num_agents": 4,
-    "num_targets": 2,
-    "target_hp": (1, 1),
-    "demand": (1, 1),
-    "num_obstacles": 0,
-    "map_size": 16.0,
-    "spawn_box": 4.0,
-    "target_spawn_dist": 2.0,
-    "max_steps": 30,
-}
 
 
 # ~15-30 s of whole-program compiles: slow suite (the default suite's 10-minute budget)
