@@ -46,77 +46,14 @@ class LoopState:
     updates: jax.Array  # i32, gradient steps in this episode
 
 
-def run_episode(trainer, agent, key, epsilon, greedy: bool, buffer=None, learn=None) -> LoopState:
-    """One episode of one seed from env.reset to its true end (at most max_steps steps).
-
-    greedy: the evaluation policy (no ε, no noise). With a `buffer`, every valid transition is
-    added (reward × reward_scale, as theirs scales what it learns from) and, where `learn` (a
-    shared bool: past warmup_episodes) holds and the replay is full enough, one gradient step
-    follows on a uniform batch; an engagement rally step (`info["rally"]`: the action had no
-    effect) is neither stored nor learned from, as in the episode schedule.
-    """
-    env, c, agent_impl = trainer.env, trainer.config, trainer.agent
-    threshold = max(c.warmup_transitions, c.batch_size)  # theirs: _step >= both
+def begin(trainer, agent, key, buffer=None) -> LoopState:
+    """An episode's first LoopState: env.reset from `key`'s first half, its loop key the second."""
+    env = trainer.env
     k_reset, k_loop = jax.random.split(key)
     obs, env_state = env.reset(k_reset)
     neighbors, mask = env.graph(env_state)
     f32 = jnp.float32
-
-    def body(s: LoopState) -> LoopState:
-        key, k_act, k_env, k_sample, k_update = jax.random.split(s.key, 5)
-        agent = s.agent
-        if greedy:
-            action, action_id = agent_impl.act(
-                agent, s.obs, s.neighbors, s.mask, s.env_state, k_act, 0.0, True
-            )
-        else:
-            action, action_id, agent = trainer.act_exploring(
-                agent, s.obs, s.neighbors, s.mask, s.env_state, k_act, epsilon
-            )
-        next_obs, env_state, reward, done, info = env.step(k_env, s.env_state, action)
-        success = s.success | info.get("success", jnp.zeros((), bool))
-        buffer, loss_sums, updates = s.buffer, s.loss_sums, s.updates
-        if buffer is not None:
-            transition = Transition(
-                obs=s.obs,
-                action=action_id,
-                kind=action.kind,
-                param=action.param,
-                neighbors=s.neighbors,
-                neighbor_mask=s.mask,
-                reward=trainer.stored_reward(reward),
-                next_obs=next_obs,
-                terminal=info["terminated"],
-            )
-            valid = ~info.get("rally", jnp.zeros((), bool))
-            buffer = add(buffer, jax.tree.map(lambda x: x[None], transition), valid[None])
-            ready = learn & valid & (buffer.size >= threshold)
-            agent, losses = jax.lax.cond(
-                ready,
-                lambda: agent_impl.update(agent, sample(buffer, k_sample, c.batch_size), k_update),
-                lambda: (agent, {k: jnp.full((), jnp.nan, f32) for k in LOSS_KEYS}),
-            )
-            loss_sums = {
-                k: jnp.where(ready, loss_sums[k] + losses[k], loss_sums[k]) for k in LOSS_KEYS
-            }
-            updates = updates + ready.astype(jnp.int32)
-        return LoopState(
-            t=s.t + 1,
-            done=done,
-            env_state=env_state,
-            obs=next_obs,
-            neighbors=info["neighbors"],
-            mask=info["neighbor_mask"],
-            agent=agent,
-            buffer=buffer,
-            key=key,
-            returns=s.returns + reward,
-            success=success,
-            loss_sums=loss_sums,
-            updates=updates,
-        )
-
-    init = LoopState(
+    return LoopState(
         t=jnp.zeros((), jnp.int32),
         done=jnp.zeros((), bool),
         env_state=env_state,
@@ -131,6 +68,102 @@ def run_episode(trainer, agent, key, epsilon, greedy: bool, buffer=None, learn=N
         loss_sums={k: jnp.zeros((), f32) for k in LOSS_KEYS},
         updates=jnp.zeros((), jnp.int32),
     )
+
+
+def collect(trainer, s: LoopState, epsilon, greedy: bool, store=True):
+    """COLLECT one env step of one seed -> (state after it, (k_sample, k_update), valid).
+
+    With a buffer the transition is added (reward × reward_scale, as theirs scales what it
+    learns from) where it is valid and `store` (a bool: the lock-step chunk's lane is active);
+    an engagement rally step (`info["rally"]`: the action had no effect) is not valid. The
+    gradient step, if any, is `gradient_step`'s; `tally` counts it."""
+    env, agent_impl = trainer.env, trainer.agent
+    key, k_act, k_env, k_sample, k_update = jax.random.split(s.key, 5)
+    agent = s.agent
+    if greedy:
+        action, action_id = agent_impl.act(
+            agent, s.obs, s.neighbors, s.mask, s.env_state, k_act, 0.0, True
+        )
+    else:
+        action, action_id, agent = trainer.act_exploring(
+            agent, s.obs, s.neighbors, s.mask, s.env_state, k_act, epsilon
+        )
+    next_obs, env_state, reward, done, info = env.step(k_env, s.env_state, action)
+    success = s.success | info.get("success", jnp.zeros((), bool))
+    buffer = s.buffer
+    valid = ~info.get("rally", jnp.zeros((), bool))
+    if buffer is not None:
+        transition = Transition(
+            obs=s.obs,
+            action=action_id,
+            kind=action.kind,
+            param=action.param,
+            neighbors=s.neighbors,
+            neighbor_mask=s.mask,
+            reward=trainer.stored_reward(reward),
+            next_obs=next_obs,
+            terminal=info["terminated"],
+        )
+        stored = valid if store is True else valid & store
+        buffer = add(buffer, jax.tree.map(lambda x: x[None], transition), stored[None])
+    after = s.replace(
+        t=s.t + 1,
+        done=done,
+        env_state=env_state,
+        obs=next_obs,
+        neighbors=info["neighbors"],
+        mask=info["neighbor_mask"],
+        agent=agent,
+        buffer=buffer,
+        key=key,
+        returns=s.returns + reward,
+        success=success,
+    )
+    return after, (k_sample, k_update), valid
+
+
+def threshold(config) -> int:
+    """Transitions the replay holds before the first gradient step (theirs: _step >= both)."""
+    return max(config.warmup_transitions, config.batch_size)
+
+
+def gradient_step(trainer, agent, buffer, keys, ready):
+    """UPDATE: one gradient step on a uniform batch where `ready` -> (agent, losses; NaN
+    where not). A real branch for one seed (the lock-step chunk maps or selects over seeds)."""
+    k_sample, k_update = keys
+    c, agent_impl = trainer.config, trainer.agent
+    return jax.lax.cond(
+        ready,
+        lambda: agent_impl.update(agent, sample(buffer, k_sample, c.batch_size), k_update),
+        lambda: (agent, {k: jnp.full((), jnp.nan, jnp.float32) for k in LOSS_KEYS}),
+    )
+
+
+def tally(s: LoopState, agent, ready, losses) -> LoopState:
+    """The episode's loss sums and gradient-step count after one step's `gradient_step`."""
+    loss_sums = {k: jnp.where(ready, s.loss_sums[k] + losses[k], s.loss_sums[k]) for k in LOSS_KEYS}
+    return s.replace(agent=agent, loss_sums=loss_sums, updates=s.updates + ready.astype(jnp.int32))
+
+
+def run_episode(trainer, agent, key, epsilon, greedy: bool, buffer=None, learn=None) -> LoopState:
+    """One episode of one seed from env.reset to its true end (at most max_steps steps).
+
+    greedy: the evaluation policy (no ε, no noise). With a `buffer`, every valid transition is
+    added and, where `learn` (a bool: past warmup_episodes) holds and the replay is full
+    enough, one gradient step follows on a uniform batch; an engagement rally step is neither
+    stored nor learned from, as in the episode schedule.
+    """
+    env = trainer.env
+
+    def body(s: LoopState) -> LoopState:
+        s, keys, valid = collect(trainer, s, epsilon, greedy)
+        if s.buffer is None:
+            return s
+        ready = learn & valid & (s.buffer.size >= threshold(trainer.config))
+        agent, losses = gradient_step(trainer, s.agent, s.buffer, keys, ready)
+        return tally(s, agent, ready, losses)
+
+    init = begin(trainer, agent, key, buffer)
     return jax.lax.while_loop(lambda s: (s.t < env.max_steps) & ~s.done, body, init)
 
 

@@ -33,6 +33,7 @@ from pdgn_jax.config import TrainConfig, make_env
 from pdgn_jax.hparams import bind, lane_values, switched_on, traced_names
 from pdgn_jax.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
 from pdgn_jax.schedules import epsilon as epsilon_schedule
+from pdgn_jax.step_chunk import LockStep
 from pdgn_jax.step_schedule import LOSS_KEYS, episode_losses, run_episode
 
 # The per-episode rows of metrics.jsonl (docs/run-format.md). A chunk's metrics also hold
@@ -68,7 +69,12 @@ class Trainer:
         # program, via sequential_vmap): XLA:CPU runs one seed's 2-D matmuls faster than
         # per-seed batched ones (config.seed_axis).
         updates, step_episode = self._scan_updates, self._step_episode
-        if config.seed_axis_for(jax.default_backend()) == "map":
+        mapped = config.seed_axis_for(jax.default_backend()) == "map"
+        # the "step" schedule's chunks run every seed in lock step (step_chunk.py)
+        self._lockstep = (
+            LockStep(self, mapped) if config.learns and config.update_schedule == "step" else None
+        )
+        if mapped:
             updates = jax.custom_batching.sequential_vmap(updates)
             # the "step" schedule's updates sit inside its episode loop: map the whole episode,
             # so each seed's while loop and update cond are real branches (step_schedule.py)
@@ -376,7 +382,16 @@ class Trainer:
 
     @partial(jax.jit, static_argnums=(0, 2), donate_argnums=1)
     def train_chunk(self, state: RunnerState, num_episodes: int):
-        """Scan `num_episodes` episodes of every seed -> (state, metrics f[num_episodes, seeds])."""
+        """`num_episodes` episodes of every seed -> (state, metrics f[num_episodes, seeds]): a
+        scan over episodes of the vmapped seeds, or for the "step" schedule one lock-step loop
+        over env steps (step_chunk.py)."""
+        if self._lockstep is not None:
+            return self._lockstep.train_chunk(state, num_episodes)
+        return self.episodes_chunk(state, num_episodes)
+
+    def episodes_chunk(self, state: RunnerState, num_episodes: int):
+        """The scan over episodes, each seed's `episode` vmapped (the "step" schedule's chunk
+        before the lock step: its reference in tests/test_step_chunk.py)."""
 
         def body(carry, _):
             seeds, episode = carry
