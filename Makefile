@@ -16,7 +16,7 @@ OUT    ?=
 RUN    ?=
 ARGS   ?=
 
-.PHONY: install test test-slow lint train experiment report render bench-env bench-train \
+.PHONY: install test test-slow lint train experiment report render bench-env bench-train bench-step-schedule \
 	bench-engagement-paper install-peers install-torch install-cuda constraints clean FORCE
 
 # The venv is (re)built when it is missing, when the project's requirements change, and when it
@@ -98,6 +98,12 @@ install-peers: $(PEERS_STAMP)
 # Trainer throughput, GFLOP/s vs a matmul roofline, PyTorch and seeds ratios (docs/benchmarks).
 bench-train: install
 	$(PY) benchmarks/bench_train.py --out docs/benchmarks/bench_train.md
+	$(PY) benchmarks/bench_step_schedule.py --out docs/benchmarks/bench_train.md
+
+# bench-train's section 7 alone: the "step" schedule's seeds (Platform, Goal) against the original
+# PyTorch code (skipped with a line without its venv and checkouts; ~20-30 min on 2 cores)
+bench-step-schedule: install
+	$(PY) benchmarks/bench_step_schedule.py --out docs/benchmarks/bench_train.md
 
 # Engagement at paper scale (Table 2, 60 UAVs): s per episode, compile, FLOPs, memory, and
 # Table 3's 5 × 18 000 episodes projected from them (10-20 min; docs/benchmarks).

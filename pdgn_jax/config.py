@@ -109,7 +109,8 @@ class TrainConfig:
     # 2 cores: 5 seeds at 0.99x vs 0.92x the speed of 5 one-seed runs) but an accelerator favours.
     # "auto": the backend's choice, map on CPU and vmap on GPU/TPU (seed_axis_for). Same results
     # up to float rounding; docs/benchmarks/bench_train.md measures both. Under the "step"
-    # schedule "map" runs each seed's whole episode loop in turn (step_schedule.py).
+    # schedule the seeds' env steps are vmapped in lock step either way and "map" runs each
+    # seed's gradient step in turn (step_chunk.py).
     seed_axis: str = "auto"
     ckpt_every: int = 500  # episodes between checkpoints
     ckpt_keep: int = 3

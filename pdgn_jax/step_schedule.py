@@ -5,10 +5,10 @@ true end.
 Platform's and Goal's episodes are a few macro-steps long but may last max_steps = 100–200: a
 fixed max_steps scan with an update inside every step would spend ~20× the compute on steps
 that never happen. So the episode is a `lax.while_loop` over steps until `done` (bounded by
-max_steps): act, env step, add the one transition to the replay, update if past the threshold.
-Under the seeds' vmap a per-seed predicate makes the loop run until every seed is done, with
-selects (correct, wasteful); `seed_axis="map"` runs the whole episode seed by seed instead
-(trainer.py), so each seed's loop and update `cond` are real branches.
+max_steps): act, env step, add the one transition to the replay (`collect`), update if past the
+threshold (`gradient_step`, `tally`). That is one seed's episode (`run_episode`: `make_train`,
+`Trainer.episode`); a training chunk of many seeds runs the same pieces for every seed in one
+loop over env steps instead (step_chunk.py), so that seeds never wait for each other's episodes.
 
 The same loop, greedy and without a replay, is the evaluation episode of this schedule.
 """

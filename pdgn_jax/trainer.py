@@ -6,7 +6,9 @@ buffer, UPDATE `epoch` times once past warm-up, EVALUATE greedily every `eval_ev
 per env step until the episode's true end (step_schedule.py). A chunk scans many episodes; seeds
 are a `vmap` axis. The episode counter is shared by all seeds and
 kept outside the vmapped state, so the warm-up and evaluation predicates stay real `lax.cond`s
-instead of becoming selects that run both branches for every seed.
+instead of becoming selects that run both branches for every seed. The "step" schedule's chunk
+is instead one loop over env steps with all seeds in lock step, each seed's episodes counted on
+its own between shared evaluation points (step_chunk.py): the same numbers per seed.
 
     trainer = Trainer(config)
     state = trainer.init([0, 1, 2, 3, 4])
@@ -76,8 +78,8 @@ class Trainer:
         )
         if mapped:
             updates = jax.custom_batching.sequential_vmap(updates)
-            # the "step" schedule's updates sit inside its episode loop: map the whole episode,
-            # so each seed's while loop and update cond are real branches (step_schedule.py)
+            # `episode` (make_train's, and the per-episode chunk's) of the "step" schedule: the
+            # whole episode seed by seed, so its while loop and update cond are real branches
             step_episode = jax.custom_batching.sequential_vmap(step_episode)
         self._updates, self._step_episode_fn = updates, step_episode
 

@@ -1,0 +1,85 @@
+"""The "step" schedule's lock-step chunk (pdgn_jax/step_chunk.py): every seed's numbers bitwise
+those of the per-episode chunk it replaced (each seed's episodes one at a time, Trainer's
+`episodes_chunk`), across chunks and evaluation segments, and independent of the other seeds."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+from bester_helpers import Countdown, bester_config
+
+from pdgn_jax.step_chunk import is_eval, segment_end
+from pdgn_jax.trainer import Trainer
+
+# two chunks of 6 episodes (one program); evaluations after episodes 4, 9 and 11 (the last): the
+# first chunk has two segments (0-4, 5), the second two (6-9, 10-11)
+CONFIG = dict(reward_scale=0.5, episodes=12, chunk_episodes=6, eval_every=5, batch_size=4)
+CHUNKS = (6, 6)
+
+
+def train(trainer, seeds, chunk):
+    state, out = trainer.init(list(seeds)), []
+    for n in CHUNKS:
+        state, metrics = chunk(state, n)
+        out.append(jax.device_get(metrics))
+    metrics = {k: np.concatenate([m[k] for m in out]) for k in out[0]}
+    return jax.device_get(state), metrics
+
+
+def assert_same_bits(a, b):
+    (state_a, metrics_a), (state_b, metrics_b) = a, b
+    assert metrics_a.keys() == metrics_b.keys()
+    for key in metrics_a:
+        np.testing.assert_array_equal(metrics_a[key], metrics_b[key], err_msg=key)
+    for x, y in zip(jax.tree.leaves(state_a), jax.tree.leaves(state_b), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.fixture(scope="module")
+def trainer():
+    return Trainer(bester_config(**CONFIG), Countdown())
+
+
+@pytest.fixture(scope="module")
+def lockstep(trainer):
+    return train(trainer, (0, 1, 2), trainer.train_chunk)
+
+
+def test_the_lock_step_gives_the_per_episode_chunks_bits(trainer, lockstep):
+    per_episode = jax.jit(trainer.episodes_chunk, static_argnums=1)
+    assert_same_bits(lockstep, train(trainer, (0, 1, 2), per_episode))
+    state, metrics = lockstep
+    # the seeds' episodes differ in length (so lanes idled while others finished) ...
+    assert len({tuple(col) for col in metrics["train_reward"].T}) == 3
+    # ... every evaluation episode has its test reward, no other
+    tested = np.isfinite(metrics["test_reward"]).all(axis=1)
+    np.testing.assert_array_equal(np.flatnonzero(tested), [4, 9, 11])
+    assert int(state.episode) == 12
+
+
+def test_a_seed_gets_the_same_bits_alone_as_beside_others(trainer, lockstep):
+    state, metrics = lockstep
+    alone_state, alone = train(trainer, (1,), trainer.train_chunk)
+    for key in metrics:
+        np.testing.assert_array_equal(alone[key][:, 0], metrics[key][:, 1], err_msg=key)
+    for x, y in zip(jax.tree.leaves(alone_state.seeds), jax.tree.leaves(state.seeds)):
+        np.testing.assert_array_equal(x[0], y[1])
+
+
+@pytest.mark.slow  # two more compiles of the whole schedule
+def test_seed_axis_vmap_gives_its_per_episode_chunks_bits():
+    trainer = Trainer(bester_config(**CONFIG, seed_axis="vmap"), Countdown())
+    per_episode = jax.jit(trainer.episodes_chunk, static_argnums=1)
+    assert_same_bits(
+        train(trainer, (0, 1, 2), trainer.train_chunk), train(trainer, (0, 1, 2), per_episode)
+    )
+
+
+def test_segments_end_after_each_evaluation_episode_and_at_the_chunk_end():
+    config = dataclasses.replace(bester_config(), episodes=12, eval_every=5)
+    ends = {start: int(segment_end(config, start, 100)) for start in (0, 4, 5, 9, 10, 11)}
+    assert ends == {0: 5, 4: 5, 5: 10, 9: 10, 10: 12, 11: 12}  # 12: the run's last episode
+    assert int(segment_end(config, 0, 3)) == 3  # a chunk's end comes first
+    assert int(segment_end(config, 12, 100)) == 15  # past the run: every eval_every
+    assert [e for e in range(15) if is_eval(config, e)] == [4, 9, 11, 14]
