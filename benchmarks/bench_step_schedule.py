@@ -102,8 +102,14 @@ def original(env: str, seed: int, episodes: int) -> dict:
     last = re.search(r"episodes in ([\d.]+) s", out.stdout)
     if out.returncode or not last:
         raise RuntimeError(f"original {env}: {out.stderr.strip().splitlines()[-1:]}")
+    # Platform's driver ends with env-steps/s; both print "<elapsed>s <steps> steps" every 500
     rate = re.search(r"([\d.]+) env-steps/s", out.stdout)
-    return {"s": float(last.group(1)), "steps_per_s": float(rate.group(1)) if rate else np.nan}
+    marks = re.findall(r" (\d+)s (\d+) steps", out.stdout)
+    if rate:
+        steps_per_s = float(rate.group(1))
+    else:
+        steps_per_s = int(marks[-1][1]) / max(int(marks[-1][0]), 1) if marks else np.nan
+    return {"s": float(last.group(1)), "steps_per_s": steps_per_s}
 
 
 # REPORT
