@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import resource
 import subprocess
 import sys
 import time
@@ -64,16 +65,17 @@ class Ours:
         self.compile_s = time.perf_counter() - tic
 
     def run(self) -> dict:
-        """-> {"times": s per chunk, "steps": env steps of all seeds}."""
+        """-> {"times", "cpu": wall and CPU s per chunk, "updates": gradient steps, all seeds}."""
         state = self.trainer.init(list(range(self.seeds)))
-        times, steps = [], 0.0
+        times, cpu, steps = [], [], 0.0
         for _ in range(self.episodes // self.chunk):
-            tic = time.perf_counter()
+            tic, cpu0 = time.perf_counter(), time.process_time()
             state, metrics = self.compiled(state)
             metrics = jax.device_get(metrics)
             times.append(time.perf_counter() - tic)
+            cpu.append(time.process_time() - cpu0)
             steps += float(np.sum(metrics["gradient_steps"]))
-        return {"times": times, "updates": steps}
+        return {"times": times, "cpu": cpu, "updates": steps}
 
 
 # THEIRS
@@ -92,6 +94,7 @@ def original(env: str, seed: int, episodes: int) -> dict:
     env steps, one gradient step each past the replay threshold."""
     env_vars = {**os.environ, **{k: v for k, v in ORIG.items() if k.endswith("_REPO")}}
     env_vars["OMP_NUM_THREADS"] = env_vars.get("OMP_NUM_THREADS", str(os.cpu_count()))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run(
         [ORIG["python"], _driver(env), str(seed), str(episodes), "0"],
         capture_output=True,
@@ -99,6 +102,8 @@ def original(env: str, seed: int, episodes: int) -> dict:
         env=env_vars,
         check=False,
     )
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     last = re.search(r"episodes in ([\d.]+) s", out.stdout)
     if out.returncode or not last:
         raise RuntimeError(f"original {env}: {out.stderr.strip().splitlines()[-1:]}")
@@ -109,13 +114,16 @@ def original(env: str, seed: int, episodes: int) -> dict:
         steps_per_s = float(rate.group(1))
     else:
         steps_per_s = int(marks[-1][1]) / max(int(marks[-1][0]), 1) if marks else np.nan
-    return {"s": float(last.group(1)), "steps_per_s": steps_per_s}
+    # CPU time of the whole process (imports and setup too: a few % of a 2000-episode run)
+    return {"s": float(last.group(1)), "cpu": cpu, "steps_per_s": steps_per_s}
 
 
 # REPORT
 def measure(env: str, episodes: int, rounds: int) -> dict:
     ours = {name: Ours(env, s, axis, episodes) for name, s, axis in PROGRAMS}
     missing = original_missing(env)
+    if missing:
+        print(f"bench_step_schedule: the original code skipped on {env}: absent {missing}")
     runs = {name: [] for name in ours}
     theirs = []
     for r in range(rounds):  # A B A B: ours, theirs, ours, theirs
@@ -126,11 +134,12 @@ def measure(env: str, episodes: int, rounds: int) -> dict:
     return {"ours": ours, "runs": runs, "theirs": theirs, "missing": missing}
 
 
-def _rate(program: Ours, runs: list[dict], skip_first: bool) -> float:
-    """Median over rounds of seed-episodes/s (after the first chunk if skip_first)."""
+def _rate(program: Ours, runs: list[dict], skip_first: bool, clock: str = "times") -> float:
+    """Median over rounds of seed-episodes per second of `clock` ("times": wall, "cpu": this
+    process's CPU), after the first chunk if skip_first."""
     rates = []
     for run in runs:
-        times = run["times"][1:] if skip_first and len(run["times"]) > 1 else run["times"]
+        times = run[clock][1:] if skip_first and len(run[clock]) > 1 else run[clock]
         rates.append(program.chunk * len(times) * program.seeds / sum(times))
     return float(np.median(rates))
 
@@ -143,47 +152,60 @@ def section(quick: bool, envs=ENVS) -> list[str]:
         "",
         f"bester-mpdqn, `quick` preset, episodes 0–{episodes - 1} in chunks of 250 (evaluations "
         f"every 250 included), {rounds} round(s) of ours and theirs alternately, medians. "
-        "seed-episodes/s = episodes × seeds / s; 'after chunk 1' leaves out the first chunk "
-        "(its replay fills before the gradient steps start, so it runs faster). The original: "
-        "cycraig/MP-DQN's agent on their env, one seed per process (PyTorch, "
-        f"{os.cpu_count()} threads), episodes/s over the same episodes.",
+        "seed-episodes/s = episodes × seeds / wall s; 'after chunk 1' leaves out the first "
+        "chunk (its replay fills before the gradient steps start, so it runs faster); 'vs 1 "
+        "seed' compares those, on wall time and on this process's CPU time; cores = CPU / wall; "
+        "steps/s: ours gradient steps, theirs env steps (one gradient step each past 500 "
+        "transitions). The original: cycraig/MP-DQN's agent on their env, one seed per process "
+        f"(PyTorch, {os.cpu_count()} threads), episodes/s over the same episodes; its CPU time "
+        "is the process's (getrusage). Targets are judged on wall time, as the issue states "
+        "them; on a machine shared with other jobs the CPU-time columns say more.",
         "",
         f"- load average at start: {', '.join(f'{x:.1f}' for x in os.getloadavg())}",
     ]
     results = {env: measure(env, episodes, rounds) for env in envs}
     out += [f"- load average at end: {', '.join(f'{x:.1f}' for x in os.getloadavg())}", ""]
     out += [
-        "| env | program | seed-episodes/s, all | after chunk 1 | vs 1 seed (after chunk 1) "
-        "| steps/s (ours: gradient steps, theirs: env steps) | vs the original | compile |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| env | program | seed-episodes/s | after chunk 1 | vs 1 seed | vs 1 seed, CPU time "
+        "| cores | steps/s | vs the original | vs the original, CPU time | compile |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     verdict = []
     for env, res in results.items():
         ours, runs = res["ours"], res["runs"]
         base = _rate(ours["1 seed"], runs["1 seed"], True)
-        theirs = [episodes / t["s"] for t in res["theirs"]]
-        orig_rate = float(np.median(theirs)) if theirs else None
+        base_cpu = _rate(ours["1 seed"], runs["1 seed"], True, "cpu")
+        theirs = res["theirs"]
+        orig = float(np.median([episodes / t["s"] for t in theirs])) if theirs else None
+        orig_cpu = float(np.median([episodes / t["cpu"] for t in theirs])) if theirs else None
         for name, program in ours.items():
             every, late = _rate(program, runs[name], False), _rate(program, runs[name], True)
+            every_cpu = _rate(program, runs[name], False, "cpu")
+            late_cpu = _rate(program, runs[name], True, "cpu")
             seconds = np.median([sum(r["times"]) for r in runs[name]])
+            cores = np.median([sum(r["cpu"]) / sum(r["times"]) for r in runs[name]])
             updates = np.median([r["updates"] for r in runs[name]]) / seconds
-            vs = f"{every / orig_rate:.1f}×" if orig_rate else "–"
+            vs = f"{every / orig:.1f}×" if orig else "–"
+            vs_cpu = f"{every_cpu / orig_cpu:.1f}×" if orig else "–"
             out.append(
                 f"| {env} | {name} | {every:.0f} | {late:.0f} | {late / base:.2f}× | "
-                f"{updates:.0f} | {vs} | {program.compile_s:.1f} s |"
+                f"{late_cpu / base_cpu:.2f}× | {cores:.2f} | {updates:.0f} | {vs} | {vs_cpu} | "
+                f"{program.compile_s:.1f} s |"
             )
-        if orig_rate:
-            steps = np.median([t["steps_per_s"] for t in res["theirs"]])
+        if orig:
+            steps = np.median([t["steps_per_s"] for t in theirs])
+            cores = np.median([t["cpu"] / t["s"] for t in theirs])
             out.append(
-                f"| {env} | the original, 1 seed | {orig_rate:.1f} | – | – | {steps:.0f} | 1.0× "
-                "| – |"
+                f"| {env} | the original, 1 seed | {orig:.1f} | – | – | – | {cores:.2f} | "
+                f"{steps:.0f} | 1.0× | 1.0× ({orig_cpu:.1f} per CPU-s) | – |"
             )
         else:
-            out.append(f"| {env} | the original | skipped: absent {res['missing']} | | | | | |")
-        best = max(_rate(ours[n], runs[n], True) for n in ours if ours[n].seeds == SEEDS)
-        best_all = max(_rate(ours[n], runs[n], False) for n in ours if ours[n].seeds == SEEDS)
+            out.append(f"| {env} | the original | skipped: absent {res['missing']} |" + " |" * 8)
+        tens = [n for n in ours if ours[n].seeds == SEEDS]
+        best = max(_rate(ours[n], runs[n], True) for n in tens)
+        best_all = max(_rate(ours[n], runs[n], False) for n in tens)
         compile_s = max(p.compile_s for p in ours.values())
-        verdict.append((env, best / base, best_all / orig_rate if orig_rate else None, compile_s))
+        verdict.append((env, best / base, best_all / orig if orig else None, compile_s))
     out += ["", "| target | env | reached | |", "| --- | --- | --- | --- |"]
     for env, seeds, orig, compile_s in verdict:
         met = lambda ok: "met" if ok else "not met"  # noqa: E731

@@ -18,9 +18,9 @@ CONFIG = dict(reward_scale=0.5, episodes=12, chunk_episodes=6, eval_every=5, bat
 CHUNKS = (6, 6)
 
 
-def train(trainer, seeds, chunk):
+def train(trainer, seeds, chunk, chunks=CHUNKS):
     state, out = trainer.init(list(seeds)), []
-    for n in CHUNKS:
+    for n in chunks:
         state, metrics = chunk(state, n)
         out.append(jax.device_get(metrics))
     metrics = {k: np.concatenate([m[k] for m in out]) for k in out[0]}
@@ -65,6 +65,12 @@ def test_a_seed_gets_the_same_bits_alone_as_beside_others(trainer, lockstep):
         np.testing.assert_array_equal(alone[key][:, 0], metrics[key][:, 1], err_msg=key)
     for x, y in zip(jax.tree.leaves(alone_state.seeds), jax.tree.leaves(state.seeds)):
         np.testing.assert_array_equal(x[0], y[1])
+
+
+def test_the_numbers_do_not_depend_on_where_the_chunks_end(trainer, lockstep):
+    """What resuming from a checkpoint (at a chunk's end) relies on: one chunk of 12 episodes
+    (segments 0-4, 5-9, 10-11) gives the bits of two of 6 (0-4, 5, 6-9, 10-11)."""
+    assert_same_bits(lockstep, train(trainer, (0, 1, 2), trainer.train_chunk, (12,)))
 
 
 @pytest.mark.slow  # two more compiles of the whole schedule
