@@ -14,12 +14,23 @@ from pdgn_jax.trainer import Trainer
 
 # two chunks of 6 episodes (one program); evaluations after episodes 4, 9 and 11 (the last): the
 # first chunk has two segments (0-4, 5), the second two (6-9, 10-11)
-CONFIG = dict(reward_scale=0.5, episodes=12, chunk_episodes=6, eval_every=5, batch_size=4)
+# the first 2 episodes only collect (warmup_episodes); the lanes differ in a traced step size too,
+# as a sweep's points do (hparams.py)
+CONFIG = dict(
+    reward_scale=0.5,
+    episodes=12,
+    chunk_episodes=6,
+    eval_every=5,
+    batch_size=4,
+    warmup_episodes=2,
+)
 CHUNKS = (6, 6)
+LR_CRITIC = {0: 1e-3, 1: 3e-3, 2: 1e-2}  # per seed
 
 
 def train(trainer, seeds, chunk, chunks=CHUNKS):
-    state, out = trainer.init(list(seeds)), []
+    configs = [dataclasses.replace(trainer.config, lr_critic=LR_CRITIC[s]) for s in seeds]
+    state, out = trainer.init(list(seeds), configs), []
     for n in chunks:
         state, metrics = chunk(state, n)
         out.append(jax.device_get(metrics))
@@ -52,9 +63,10 @@ def test_the_lock_step_gives_the_per_episode_chunks_bits(trainer, lockstep):
     state, metrics = lockstep
     # the seeds' episodes differ in length (so lanes idled while others finished) ...
     assert len({tuple(col) for col in metrics["train_reward"].T}) == 3
-    # ... every evaluation episode has its test reward, no other
+    # ... every evaluation episode has its test reward, no other; no gradient step in warm-up
     tested = np.isfinite(metrics["test_reward"]).all(axis=1)
     np.testing.assert_array_equal(np.flatnonzero(tested), [4, 9, 11])
+    assert (metrics["gradient_steps"][:2] == 0).all() and (metrics["gradient_steps"][2:] > 0).any()
     assert int(state.episode) == 12
 
 
