@@ -93,7 +93,10 @@ def original(env: str, seed: int, episodes: int) -> dict:
     """Their agent on their env, one seed, `episodes` episodes -> {"s", "steps_per_s"}: their
     env steps, one gradient step each past the replay threshold."""
     env_vars = {**os.environ, **{k: v for k, v in ORIG.items() if k.endswith("_REPO")}}
-    env_vars["OMP_NUM_THREADS"] = env_vars.get("OMP_NUM_THREADS", str(os.cpu_count()))
+    # one thread, as the drivers' README advises beside other jobs: with 2, PyTorch's tiny ops
+    # spin-wait for a second core that other processes hold (measured: a 2000-episode run on
+    # Platform took over 20 min at load 7)
+    env_vars["OMP_NUM_THREADS"] = env_vars.get("OMP_NUM_THREADS", "1")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run(
         [ORIG["python"], _driver(env), str(seed), str(episodes), "0"],
@@ -144,8 +147,9 @@ def _rate(program: Ours, runs: list[dict], skip_first: bool, clock: str = "times
     return float(np.median(rates))
 
 
-def section(quick: bool, envs=ENVS) -> list[str]:
-    episodes, rounds = (500, 1) if quick else (2000, 2)
+def section(quick: bool, envs=ENVS, episodes=None, rounds=None, episode_schedule_too=True):
+    episodes = episodes or (500 if quick else 2000)
+    rounds = rounds or (1 if quick else 2)
     out = [
         "",
         "### 7. The step schedule: 10 seeds in one program, and the original code",
@@ -157,7 +161,8 @@ def section(quick: bool, envs=ENVS) -> list[str]:
         "seed' compares those, on wall time and on this process's CPU time; cores = CPU / wall; "
         "steps/s: ours gradient steps, theirs env steps (one gradient step each past 500 "
         "transitions). The original: cycraig/MP-DQN's agent on their env, one seed per process "
-        f"(PyTorch, {os.cpu_count()} threads), episodes/s over the same episodes; its CPU time "
+        f"(PyTorch, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '1')}), episodes/s over "
+        "the same episodes; its CPU time "
         "is the process's (getrusage). Targets are judged on wall time, as the issue states "
         "them; on a machine shared with other jobs the CPU-time columns say more.",
         "",
@@ -221,7 +226,7 @@ def section(quick: bool, envs=ENVS) -> list[str]:
             f"| compile ≤ {TARGETS['compile_s']:.0f} s | {env} | {compile_s:.1f} s (slowest "
             f"program) | {met(compile_s <= TARGETS['compile_s'])} |"
         )
-    return out + episode_schedule(1 if quick else 3)
+    return out + (episode_schedule(1 if quick else 3) if episode_schedule_too else [])
 
 
 def episode_schedule(rounds: int) -> list[str]:
@@ -273,8 +278,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="500 episodes, one round")
     parser.add_argument("--out", type=Path, help="write the section into this markdown file")
     parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS)
+    parser.add_argument("--episodes", type=int, help="default 2000 (--quick 500)")
+    parser.add_argument("--rounds", type=int, help="default 2 (--quick 1)")
+    parser.add_argument("--no-episode-schedule", action="store_true", help="skip spread's row")
     args = parser.parse_args()
-    text = "\n".join(section(args.quick, args.envs))
+    text = "\n".join(
+        section(args.quick, args.envs, args.episodes, args.rounds, not args.no_episode_schedule)
+    )
     print(text)
     if args.out:
         command = "make bench-step-schedule  # .venv/bin/python " + " ".join(sys.argv)
