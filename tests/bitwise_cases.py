@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).parent))  # bester_helpers, when run as a 
 
 from bester_helpers import Countdown, bester_config  # noqa: E402
 from engagement_helpers import MISSION  # noqa: E402
+from pins import machine  # noqa: E402
 
 from pdgn_jax.config import resolve  # noqa: E402
 from pdgn_jax.trainer import Trainer  # noqa: E402
@@ -129,7 +130,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--record", type=Path, required=True)
     args = parser.parse_args()
-    records = {}
+    records = {"machine": machine()}  # where the digests are bits (tests/pins.py)
     for name in CASES:
         print(name, flush=True)
         records[name] = train(name)
