@@ -5,9 +5,11 @@ schedule's numbers unchanged by them."""
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from bester_helpers import Countdown, bester_config
+from pins import assert_close_to_recorded
 
 from pdgn_jax.config import resolve
 from pdgn_jax.runner import _first_failure
@@ -52,6 +54,64 @@ def test_one_gradient_step_per_env_step_past_the_threshold_and_none_before(mappe
     np.testing.assert_array_equal(np.isfinite(metrics["actor_loss"]), expected > 0)
     assert np.isnan(metrics["trr_loss"]).all()
     assert np.all(state.seeds.agent.noise != 0)  # OU noise carried through the loop
+
+
+def with_noise(state, value: float):
+    """`state` with every agent's OU process at `value`."""
+    agent = state.seeds.agent
+    return state.replace(
+        seeds=state.seeds.replace(agent=agent.replace(noise=jnp.full_like(agent.noise, value)))
+    )
+
+
+def test_each_step_schedule_episode_starts_from_the_noise_the_last_one_ended_with(mapped):
+    """Bester's OU process is carried across episodes (docs/design.md), not reset at each one.
+    With σ = 0 and θ = 1/4 an exploring step maps X to 3/4·X, so from X = 1 the noise after 8
+    episodes is (3/4)^(their steps): a reset would leave 0, dropping an episode's noise
+    (3/4)^(the later episodes' steps). The same program as `mapped` (traced θ, σ)."""
+    trainer = mapped[0]
+    lane = dataclasses.replace(trainer.config, ou_theta=0.25, ou_sigma=0.0)
+    state = with_noise(trainer.init([0, 1], [lane, lane]), 1.0)
+    state, metrics = trainer.train_chunk(state, trainer.config.episodes)
+    steps = np.asarray(metrics["train_reward"]).sum(axis=0)  # a step pays 1: the episode's length
+    noise = np.asarray(state.seeds.agent.noise)  # f[seeds, agents, P]
+    expected = np.broadcast_to(0.75 ** steps[:, None, None], noise.shape)
+    np.testing.assert_allclose(noise, expected, rtol=1e-6)
+
+
+def test_each_episode_schedule_episode_starts_from_the_noise_the_last_one_ended_with():
+    """The same across `Trainer.episode`'s rollouts: a rollout scans max_steps exploring steps."""
+    config = bester_config(
+        "bester-pdqn", update_schedule="episode", episodes=3, chunk_episodes=3, ou_theta=0.25
+    )
+    config = dataclasses.replace(config, ou_sigma=0.0)
+    trainer = Trainer(config, Countdown())
+    state, _ = trainer.train_chunk(with_noise(trainer.init([0]), 1.0), 3)
+    expected = 0.75 ** (3 * Countdown().max_steps)
+    np.testing.assert_allclose(state.seeds.agent.noise, expected, rtol=1e-6)
+
+
+def test_the_step_schedule_takes_no_gradient_step_in_the_warmup_episodes():
+    """warmup_episodes = 2: episodes 0-1 only collect (their transitions fill the replay), then
+    one gradient step per env step once the replay holds the threshold."""
+    trainer, state, metrics = run(bester_config(warmup_episodes=2), Countdown())
+    lengths = np.asarray(metrics["train_reward"])
+    np.testing.assert_array_equal(state.seeds.buffer.size, lengths.sum(axis=0))
+    threshold = max(trainer.config.warmup_transitions, trainer.config.batch_size)
+    collected = np.cumsum(lengths, axis=0)
+    # without the warm-up, a seed's replay was past the threshold within episodes 0-1 already
+    assert (collected[1] >= threshold).any()
+    before = np.concatenate([np.zeros((1, 2)), collected[:-1]])
+    expected = np.maximum(collected - np.maximum(before, threshold - 1), 0)
+    expected[:2] = 0
+    np.testing.assert_array_equal(metrics["gradient_steps"], expected)
+    np.testing.assert_array_equal(state.seeds.agent.steps, expected.sum(axis=0))
+    ready = before >= threshold - 1  # the episode starts with the replay past the threshold
+    ready[:2] = False
+    assert ready.any() and (expected[ready] == lengths[ready]).all()  # then one per step
+    assert (
+        np.isnan(metrics["critic_loss"][:2]).all() and np.isfinite(metrics["critic_loss"][2:]).all()
+    )
 
 
 def test_the_episode_schedule_stores_scaled_rewards_logs_the_envs_and_carries_the_noise():
@@ -150,16 +210,39 @@ BASE_PDGN = {
 }
 
 
-def test_episode_schedule_numbers_are_bitwise_those_before_the_step_schedule():
-    """Bitwise on the machine and jax/XLA version they were recorded with (x86 CPU, jax 0.10.2)."""
+def train_base(lane=None) -> dict:
+    """BASE_PDGN's run again (its lanes with `lane`'s traced settings, if given: the same
+    compiled program) -> {metric: f32[6, 2]}."""
     trainer = Trainer(resolve("spread", "pdgn", "smoke"))
-    state = trainer.init([0, 1])
+    state = trainer.init([0, 1], None if lane is None else [lane, lane])
     state, first = trainer.train_chunk(state, 3)
     _, second = trainer.train_chunk(state, 3)
-    for key, expected in BASE_PDGN.items():
-        got = np.concatenate([np.asarray(first[key]), np.asarray(second[key])])
-        np.testing.assert_array_equal(got, np.asarray(expected, np.float32), err_msg=key)
     assert np.isnan(np.asarray(second["test_success"])).all()  # spread has no success key
+    return {k: np.concatenate([np.asarray(first[k]), np.asarray(second[k])]) for k in first}
+
+
+def test_episode_schedule_numbers_are_those_recorded_before_the_step_schedule():
+    """Recorded on an x86 CPU with AVX-512 (jax 0.10.2): equal there bit for bit, on another
+    instruction set within tests/pins.py's tolerance (bitwise claims are checked within one
+    machine: tests/test_trainer.py's two runs, tests/test_devices.py's layouts)."""
+    got = train_base()
+    for key, expected in BASE_PDGN.items():
+        assert_close_to_recorded(got[key], expected, key)
+
+
+@pytest.mark.parametrize("change", [{"lr_critic": 1.001e-2}, {"gamma": 0.9001}])
+def test_a_small_real_change_fails_the_pin(change):
+    """The pin's tolerance is no blanket: a 0.1 % larger critic step size, or γ 0.01 % larger,
+    moves the recorded numbers past it (traced settings: the same program, no compile)."""
+    lane = dataclasses.replace(resolve("spread", "pdgn", "smoke"), **change)
+    got = train_base(lane)
+    failed = []
+    for key, expected in BASE_PDGN.items():
+        try:
+            assert_close_to_recorded(got[key], expected, key)
+        except AssertionError:
+            failed.append(key)
+    assert {"critic_loss", "actor_loss"} <= set(failed), failed
 
 
 def test_the_runner_takes_nan_losses_of_episodes_without_gradient_steps_for_no_loss():
