@@ -62,21 +62,52 @@ def test_inverting_gradients_by_hand():
     np.testing.assert_allclose(invert_gradients(ascent, x, -1.0, 1.0), expected)
 
 
-def test_the_parameter_network_follows_the_inverted_gradient_of_the_summed_q():
-    """Output-layer bias gradient = −Σ over the batch of the inverted ∂(mean Σ_k Q)/∂x."""
+def summed_q_slopes(agent, critic, obs, x, h=1e-2):
+    """∂(mean over rows of Σ_k Q(s, x)_k)/∂x by central differences, row by row (numpy), from
+    Q's values only: a ReLU network is piecewise linear in x, so away from a kink the
+    difference is exact up to float32 rounding."""
+    x = np.asarray(x, np.float32)
+    rows = x.shape[0] * x.shape[1]
+    slopes = np.zeros_like(x)
+    for j in range(x.shape[-1]):
+        step = np.zeros_like(x)
+        step[..., j] = h
+        up = np.sum(np.asarray(agent.q_values(critic, obs, x + step)), axis=-1)
+        down = np.sum(np.asarray(agent.q_values(critic, obs, x - step)), axis=-1)
+        slopes[..., j] = (up - down) / (2 * h) / rows
+    return slopes
+
+
+def test_the_parameter_network_follows_the_inverted_slope_of_the_online_summed_q():
+    """Output-layer bias gradient = −Σ over the batch of the inverted ∂(mean Σ_k Q)/∂x of the
+    *online* Q-network (their actor_param step uses self.actor, not the target): computed here
+    from Q's values by finite differences, with target networks unlike the online ones, and a
+    second target that must not move the gradient."""
     agent, _ = agent_for(param_init=(0.9, -0.95, 1.5))  # near, near and past the bounds
     state = agent.init(KEY)
+    other, third = agent.init(jax.random.PRNGKey(7)), agent.init(jax.random.PRNGKey(8))
+    state = state.replace(critic_target=other.critic, actor_target=other.actor)
     obs = observations((6, 1))
     _, grads = agent.actor_grads(state, obs)
     x = np.asarray(agent.parameters(state.actor, obs))
-    ascent = np.asarray(
-        jax.grad(lambda x: jnp.mean(jnp.sum(agent.q_values(state.critic, obs, x), -1)))(x)
-    )
+    out_bias = np.asarray(grads["params"]["Dense_1"]["bias"])
+    ascent = summed_q_slopes(agent, state.critic, obs, x)
     inverted = np.where(ascent > 0, ascent * (1 - x) / 2, ascent * (x + 1) / 2)
-    out_bias = grads["params"]["Dense_1"]["bias"]
-    np.testing.assert_allclose(out_bias, -inverted.sum(axis=(0, 1)), rtol=1e-5, atol=1e-9)
-    # past the upper bound (column 2, x ≈ 1.5) the step pushes x down whatever Q says
-    assert np.all(np.sign(inverted[..., 2]) == -np.sign(ascent[..., 2]))
+    np.testing.assert_allclose(out_bias, -inverted.sum(axis=(0, 1)), rtol=1e-3, atol=1e-7)
+    # the target Q-network's slope is another one: the test tells the two apart
+    on_target = summed_q_slopes(agent, other.critic, obs, x)
+    on_target = np.where(on_target > 0, on_target * (1 - x) / 2, on_target * (x + 1) / 2)
+    assert not np.allclose(out_bias, -on_target.sum(axis=(0, 1)), rtol=0.1)
+    # ... and another target changes nothing
+    _, again = agent.actor_grads(state.replace(critic_target=third.critic), obs)
+    for a, b in zip(jax.tree.leaves(grads), jax.tree.leaves(again)):
+        np.testing.assert_array_equal(a, b)
+    # past the upper bound (column 2, x ≈ 1.5) the step pushes x down whatever Q says: with one
+    # state, the descent gradient of the bias has the sign of Q's own slope (x is moved against)
+    one = obs[:1]
+    _, grads_one = agent.actor_grads(state, one)
+    slope = summed_q_slopes(agent, state.critic, one, agent.parameters(state.actor, one))
+    assert np.sign(grads_one["params"]["Dense_1"]["bias"][2]) == np.sign(slope[0, 0, 2]) != 0
 
 
 @pytest.mark.parametrize("algo, independent", [("bester-mpdqn", True), ("bester-pdqn", False)])
