@@ -113,3 +113,62 @@ def test_layout_lays_lanes_over_two_devices_pads_and_drops_the_padding():
         [sys.executable, "-c", LAYOUT_PROBE], env=env, capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]
+
+
+LANES_PROBE = """
+import os
+os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+import dataclasses
+import jax, numpy as np
+from pdgn_jax.config import resolve
+from pdgn_jax.devices import Layout
+from pdgn_jax.trainer import Trainer
+
+base = resolve("probe", "pdqn", "smoke")
+configs = [
+    base,
+    dataclasses.replace(base, lr_actor=3e-3, gamma=0.5, eps_decay=0.3),
+    dataclasses.replace(base, lr_critic=1e-2, tau=0.05, eps_decay=0.1),
+]
+seeds = [0, 1, 2]
+trainer = Trainer(base)
+layout = Layout(jax.devices(), 3)  # 2 lanes per device; lane 2 also fills the padding slot
+state = layout.init(trainer, seeds, configs)
+chunks = []
+for _ in range(2):
+    state, metrics = layout.train_chunk(trainer, state, 3)
+    chunks.append(layout.gather(metrics))
+spread = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+lanes = [layout.gather_lanes(x) for x in jax.tree.leaves(state.seeds)]
+assert all(x.shape[0] == 3 for x in lanes)
+# each lane's seed and config on device 0, in the program a device runs (2 lanes: no third
+# compile) beside another neighbour than in the layout (there lane 2's was its padding copy):
+# a lane's numbers depend on nothing else in its program (seed_axis map)
+for i, (seed, config) in enumerate(zip(seeds, configs)):
+    j = (i + 2) % 3
+    alone = trainer.init([seed, seeds[j]], [config, configs[j]])
+    parts = []
+    for _ in range(2):
+        alone, metrics = trainer.train_chunk(alone, 3)
+        parts.append(jax.device_get(metrics))
+    for key in spread:
+        got, want = spread[key][:, i], np.concatenate([p[key][:, 0] for p in parts])
+        assert np.array_equal(got, want, equal_nan=True), (i, key, got, want)
+    for x, y in zip(lanes, jax.tree.leaves(jax.device_get(alone.seeds))):
+        assert np.array_equal(x[i], y[0]), i
+# the configs reached their lanes: every lane's schedule and losses are its own
+for key in ("epsilon", "critic_loss"):
+    assert len({spread[key][:, i].tobytes() for i in range(3)}) == 3, key
+print("ok")
+"""
+
+
+def test_lanes_with_their_own_configs_over_two_devices_train_as_each_alone():
+    """3 lanes of 3 configs (traced settings) on 2 forced devices, one padding lane: each lane's
+    metrics and state are bitwise those of its config and seed trained alone on one device
+    (issue: each device given the first device's configs; the padding lane not dropped)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, "-c", LANES_PROBE], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]
