@@ -15,7 +15,7 @@ from pdgn_jax.config import resolve
 from pdgn_jax.devices import Layout
 from pdgn_jax.errors import UserError
 from pdgn_jax.hparams import structure, traced_names
-from pdgn_jax.runner import _note_lane_failures, _Run, read_lane_failures
+from pdgn_jax.runner import _note_lane_failures, _Run, read_lane_failures, read_rows
 from pdgn_jax.trainer import Trainer
 
 PROBE = ["--env", "probe", "--algo", "pdgn", "--preset", "smoke", "--no-progress"]
@@ -151,3 +151,33 @@ def test_a_sweep_point_is_bitwise_the_same_run_trained_alone(tmp_path, capsys):
     other = ["--grid", "lr_critic=1e-2"]
     assert main(["sweep", *PROBE, "--seeds", "2", *other, "--out", str(out)]) == 2
     assert "holds another sweep" in capsys.readouterr().err
+
+
+def test_two_programs_split_into_their_own_points_and_a_diverged_point_fails_alone(tmp_path):
+    """Four points, two programs (critic widths), one seed each: in each program the second
+    point's critic step size (1e30) diverges. Each point's rows are its own lane's of its own
+    program (the lane's place in the program, not the point's place in the sweep: program 1
+    holds points 1 and 3), the diverged points say failed/non-finite and the others finished.
+    DQN: the cheapest whole program to compile (two programs, ~25 s of CPU)."""
+    out = tmp_path / "sweep"
+    dqn = [arg if arg != "pdgn" else "dqn" for arg in PROBE]
+    grid = ["--grid", "lr_critic=3e-3,1e30", "critic_hidden=[32,32],[16]"]
+    argv = ["sweep", *dqn, "--seeds", "1", *grid, "--out", str(out), "--no-report"]
+    assert main(argv) == 0
+    info = json.loads((out / "sweep.json").read_text())
+    assert [p["program"] for p in info["points"]] == [0, 1, 0, 1]
+    programs = [read_rows(out / g["dir"] / "metrics.jsonl") for g in info["programs"]]
+    for point in info["points"]:
+        program = info["programs"][point["program"]]
+        lane = program["points"].index(info["points"].index(point))  # 1 seed: lane = place
+        rows = read_rows(out / point["dir"] / "metrics.jsonl")
+        theirs = [{**r, "seed": 0} for r in programs[point["program"]] if r["seed"] == lane]
+        assert rows == theirs and len(rows) == 6, point["dir"]
+        summary = json.loads((out / point["dir"] / "summary.json").read_text())
+        if point["settings"]["lr_critic"] > 1:
+            assert summary["status"] == "failed" and summary["reason"] == "non-finite"
+            assert any(r["critic_loss"] is None for r in rows[2:])  # past warm-up: NaN, null
+        else:
+            assert summary["status"] == "finished", point["dir"]
+            assert all(r["critic_loss"] is not None for r in rows[2:])
+            assert np.isfinite(summary["final_test_reward"]).all()
