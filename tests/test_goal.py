@@ -404,18 +404,30 @@ def test_shots_aim_just_behind_the_goal_line_at_their_own_column(x64):
     np.testing.assert_array_equal(env.target(jnp.array(2), param), [20.4, 5.0])
 
 
-@pytest.mark.parametrize("probability, caught", [(1.0, True), (0.4, True), (0.3, False)])
-def test_catch_needs_the_keeper_within_reach_and_the_draw(probability, caught, x64):
+@pytest.mark.parametrize(
+    "probability, gap, caught",
+    [
+        (1.0, 1.5, True),
+        (0.4, 1.5, True),  # u_catch = 0.35 <= 0.4
+        (0.3, 1.5, False),  # the draw misses
+        (1.0, 6.0, False),  # a sure catch, but the ball is out of the keeper's reach (2 m)
+    ],
+)
+def test_catch_needs_the_keeper_within_reach_and_the_draw(probability, gap, caught, x64):
     c = GoalConfig(player_rand=0.0, ball_rand=0.0, catch_probability=probability)
     env = envs_jax.make("goal")
-    # the player far from the ball (it only turns), the ball at rest 1.5 m from the keeper
+    # the player far from the ball (it only turns), the ball at rest `gap` m from the keeper
     state = env.start_state(-10.0).replace(
-        keeper_pos=jnp.array([15.0, 0.0]), ball_pos=jnp.array([13.5, 0.0])
+        keeper_pos=jnp.array([15.0, 0.0]), ball_pos=jnp.array([15.0 - gap, 0.0])
     )
     after, reward, end, scored = substep(c, state, jnp.array([5.0, 5.0]), jnp.zeros(6), 0.35)
+    keeper_to_ball = float(np.linalg.norm(np.asarray(after.keeper_pos - after.ball_pos)))
+    assert (keeper_to_ball < c.catchable) == (gap < c.catchable)  # as placed, after its move
     assert bool(end) == caught and not scored
     if caught:
         assert float(reward) == pytest.approx(-(20 - float(after.ball_pos[0])), abs=1e-12)
+    else:
+        assert float(reward) == 0.0
 
 
 def test_substep_bound_stops_a_macro_action():

@@ -82,20 +82,29 @@ def test_ranking_and_numbers_by_hand(tmp_path):
     assert rep["warnings"] == []
 
 
-def test_bootstrap_is_keyed_by_the_point_dir(tmp_path, monkeypatch):
-    """A point's CI is the stats module's with its directory as key: it stays the same when other
-    points are added or left out (a key by position would shift)."""
+def test_a_points_ci_stays_when_other_points_are_added_or_left_out(tmp_path):
+    """A point's bootstrap is keyed by its directory (its name in the sweep), not by its place
+    among the points reported: a point added after it, or one before it left out (no run), leaves
+    its CI as it was; the same seeds' finals under another point's name give another CI."""
     finals = [-1.0, -2.5, -3.0, -4.5, -6.0, -6.5, -8.0]
-    points = [({"tau": 0.1}, [-9.0] * 7), ({"tau": 0.2}, finals)]
-    root = write_sweep(tmp_path, points, seeds=list(range(7)))
-    keys, bootstrap = [], stats.bootstrap_ci
-    monkeypatch.setattr(
-        stats, "bootstrap_ci", lambda *a, key: keys.append(key) or bootstrap(*a, key=key)
+    first, mine, later = (
+        ({"tau": 0.1}, [-9.0] * 7),
+        ({"tau": 0.2}, finals),
+        ({"tau": 0.3}, [0.0] * 7),
     )
-    rep = report_sweep.build_sweep_report(root)
-    assert keys == ["000-tau=0.1", "001-tau=0.2"]
-    point = next(p for p in rep["points"] if p["settings"] == {"tau": 0.2})
-    assert point["iqm_ci95"] == pytest.approx(list(bootstrap(finals, stats.iqm, key=point["dir"])))
+
+    def ci(root, points, **kwargs):
+        rep = report_sweep.build_sweep_report(
+            write_sweep(root, points, seeds=list(range(7)), **kwargs)
+        )
+        return next(p["iqm_ci95"] for p in rep["points"] if p["settings"] == {"tau": 0.2})
+
+    alone = ci(tmp_path / "a", [first, mine])
+    assert ci(tmp_path / "b", [first, mine, later]) == alone
+    assert ci(tmp_path / "c", [first, mine], skip=(0,)) == alone
+    assert ci(tmp_path / "d", [mine, first]) != alone  # now named 000-tau=0.2
+    low, high = alone
+    assert -8.0 <= low < stats.iqm(np.asarray(finals)) < high <= -1.0
 
 
 def test_final_window_averages_the_last_evaluations(tmp_path):

@@ -104,11 +104,11 @@ def test_experiment_resumes_an_old_run_with_its_own_seed_axis(tmp_path, monkeypa
 
 
 def test_a_sweep_program_stored_with_map_resumes_with_it(tmp_path, monkeypatch):
+    """run_sweep decides on its own: a fresh program starts with the plan's seed_axis, one whose
+    directory was stored with "map" (before "auto") resumes with "map"."""
     header = {"axes": ["lr_critic"]}
     plan = sweep.plan("probe", "pdgn", "smoke", [0], [{"lr_critic": 1e-2}], {}, {}, header)
     program = plan.programs[0]
-    stored = dataclasses.replace(plan.points[0].config, seed_axis="map")
-    prepare_run_dir(tmp_path / program.dir, stored, [0])
     trained = []
 
     def run_training(config, seeds, run_dir, resume, **_):
@@ -116,7 +116,11 @@ def test_a_sweep_program_stored_with_map_resumes_with_it(tmp_path, monkeypatch):
         return {"status": "finished"}
 
     monkeypatch.setattr(runner, "run_training", run_training)
-    resume = (tmp_path / program.dir / "config.json").exists()  # as run_sweep decides it
-    done = sweep._train_program(plan, program, tmp_path, False, lambda line: None, resume, None)
-    assert done == "finished"
-    assert trained == [("map", True)]
+    monkeypatch.setattr(sweep, "_split_program", lambda *args: None)  # no checkpoint to split
+    quiet = dict(progress=False, log=lambda line: None)
+    assert sweep.run_sweep(plan, tmp_path / "fresh", **quiet) == "finished"
+    stored = dataclasses.replace(plan.points[0].config, seed_axis="map")
+    prepare_run_dir(tmp_path / "old" / program.dir, stored, [0])
+    assert sweep.run_sweep(plan, tmp_path / "old", **quiet) == "finished"
+    assert plan.points[0].config.seed_axis == "auto"
+    assert trained == [("auto", False), ("map", True)]
