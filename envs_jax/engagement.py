@@ -136,6 +136,10 @@ class EngagementConfig:
             )
         # A zero buffer width divides by zero in move_targets (NaN positions); a zero collision
         # floor turns coincident UAVs into −inf.
+        # the action ranges [−bound, bound]: a negative bound inverts them (param_low > param_high)
+        for name in ("a_max", "omega_max", "aim_max"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"{name}={getattr(self, name)} must be >= 0")
         for name in ("buffer_boundary", "buffer_obstacle", "buffer_uav", "collision_floor"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}={getattr(self, name)} must be > 0")

@@ -61,6 +61,9 @@ def test_default_attributes_match_the_paper():
         ({"buffer_uav": -1.0}, ["buffer_uav"]),
         ({"buffer_uav": float("nan")}, ["buffer_uav"]),
         ({"collision_floor": 0.0}, ["collision_floor", "> 0"]),
+        ({"a_max": -1.0}, ["a_max=-1.0", ">= 0"]),  # found by tests/test_env_properties.py
+        ({"omega_max": -5.0}, ["omega_max"]),
+        ({"aim_max": -0.1}, ["aim_max"]),
         ({"clearance_reading": "exact"}, ["clearance_reading", "continuous", "literal"]),
     ],
 )

@@ -12,6 +12,7 @@ hypothesis varies only the key and the actions (fixed shapes), so an example cos
 from __future__ import annotations
 
 import collections
+import dataclasses
 import functools
 import math
 import os
@@ -319,19 +320,50 @@ def _fields(name) -> dict:
     return typing.get_type_hints(type(envs_jax.make(name).config))
 
 
+def _near(default):
+    """Values a user would plausibly set for a field whose default is `default`: of its type
+    (tuples of its length), an int shifted by up to 3, a float scaled by 0.7 to 1.4 (or, for 0,
+    drawn in ±1), a bool either way, a string as it is."""
+    if isinstance(default, bool):
+        return st.booleans()
+    if isinstance(default, int):  # a count: positive unless its default is 0
+        return st.integers(max(min(default, 1), default - 3), default + 3)
+    if isinstance(default, float):
+        if default == 0.0:
+            return st.floats(-1.0, 1.0)
+        return st.floats(0.7, 1.4).map(lambda f: default * f)
+    if isinstance(default, tuple):
+        return st.tuples(*(_near(x) for x in default)) if default else st.just(())
+    return st.just(default)
+
+
 def _override_dicts(name):
-    """Up to 4 overrides, of any field or a misspelt one, valid or not (wrong types included)."""
+    """Up to 4 overrides: mostly plausible values near the defaults (an env must accept most
+    and take them consistently), else any value of the field's type or another (wrong types,
+    extremes, non-finite), which it may refuse; now and then a misspelt name too."""
     hints = _fields(name)
-    keys = st.sampled_from(sorted(hints)) | st.sampled_from(["num_agent", "Num_agents", "seed"])
-    return st.lists(keys, max_size=4, unique=True).flatmap(
-        lambda ks: st.fixed_dictionaries(
-            {k: _override_values(hints[k]) if k in hints else st.integers() for k in ks}
+    defaults = dataclasses.asdict(envs_jax.make(name).config)
+
+    def value(k):
+        near = _near(defaults[k])
+        # a draw picks its branch by index: the plausible values 4 times in 5
+        return st.integers(0, 4).flatmap(lambda i: _override_values(hints[k]) if i == 2 else near)
+
+    fields = st.lists(st.sampled_from(sorted(hints)), max_size=4, unique=True)
+    # a misspelt name in about one draw in ten
+    names = {3: "num_agent", 6: "Num_agents", 8: "seed"}
+    misspelt = st.integers(0, 29).map(names.get)
+    return st.tuples(fields, misspelt).flatmap(
+        lambda km: st.fixed_dictionaries(
+            {k: value(k) for k in km[0]} | ({km[1]: st.integers()} if km[1] else {})
         )
     )
 
 
 # Found by this test: probe accepted num_agents, obs_dim <= 0 and num_neighbors < 0 (its
-# validate() checked only peak/best_param and max_steps); it refuses them now.
+# validate() checked only peak/best_param and max_steps); it refuses them now. Once most draws
+# were plausible values near the defaults: engagement accepted a_max = -1 (action ranges with
+# param_low > param_high); a negative a_max, omega_max or aim_max is refused now.
 @pytest.mark.parametrize("name", envs_jax.names())
 def test_overrides_accept_or_refuse_in_one_line(name, tally):
     # No compile: make() only. An accepted config has a consistent contract; a refused one says
@@ -356,7 +388,9 @@ def test_overrides_accept_or_refuse_in_one_line(name, tally):
         assert (low <= high).all() and env.num_neighbors >= 0
 
     prop()
-    assert count["refused"] and count["accepted"], count
+    # both sides are reached, and a good share of examples reach the contract checks above
+    # (78-133 of 150 per env, by which tests share the process; it was 3-17 before)
+    assert count["refused"] and count["accepted"] >= 0.4 * count["examples"], count
     tally[f"{name} overrides"] = count
 
 
