@@ -63,6 +63,9 @@ def _check_type(name: str, value: Any, annotation: Any) -> Any:
         (elem, *_rest) = typing.get_args(annotation)
         if isinstance(value, (list, tuple)):
             return tuple(_check_type(name, v, elem) for v in value)
+        if not isinstance(value, (dict, str)) and value is not None:
+            # one number for a tuple field is that one-element tuple (`--set policy_hidden=128`)
+            return (_check_type(name, value, elem),)
     else:  # pragma: no cover - configs only use the types above
         return value
     expected = getattr(annotation, "__name__", str(annotation))

@@ -273,14 +273,17 @@ def _tuplify(pairs):
 
 def parse_value(text: str) -> Any:
     """A `--set` value: JSON (numbers, true/false, [lists], "strings") or a bare string;
-    `a,b,c` is a list."""
+    `a,b,c` is a list, and so is `a,` (a one-element list: a trailing comma makes it one)."""
     if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
         return float(text)  # a number, so validate says "must be finite", not "not a float"
     try:
         return json.loads(text)
     except json.JSONDecodeError:
         if "," in text:
-            return [parse_value(t) for t in text.split(",")]
+            items = text.split(",")
+            if len(items) > 1 and not items[-1].strip():
+                items = items[:-1]
+            return [parse_value(t) for t in items]
         return text
 
 

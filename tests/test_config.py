@@ -48,6 +48,25 @@ def test_nonsense_settings_are_refused(setting, needle):
     assert needle in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("value", ["128", "128,", "[128]", "128, "])
+def test_a_one_element_tuple_is_given_as_a_number_with_or_without_a_comma_or_a_list(value):
+    train, _ = parse_sets([f"policy_hidden={value}"])
+    assert smoke(**train).policy_hidden == (128,)
+
+
+def test_longer_tuples_as_before():
+    for value in ("128,64", "128,64,", "[128,64]"):
+        assert smoke(**parse_sets([f"policy_hidden={value}"])[0]).policy_hidden == (128, 64)
+
+
+def test_a_tuple_field_still_refuses_a_word_and_an_env_tuple_takes_one_number():
+    with pytest.raises(ConfigError, match="policy_hidden='wide' has type str, expected tuple"):
+        smoke(**parse_sets(["policy_hidden=wide"])[0])
+    assert resolve(
+        "engagement", "pdgn", "smoke", env_overrides={"num_targets": 1, "target_hp": 7, "demand": 2}
+    ).env_overrides
+
+
 def test_edge_values_are_accepted():
     c = smoke(eps_start=1.0, eps_end=0.0, eps_decay=0.0, max_grad_norm=0.0, trr_lambda=0.0)
     assert (c.eps_end, c.max_grad_norm, c.trr_lambda) == (0.0, 0.0, 0.0)
