@@ -241,3 +241,24 @@ def test_envs_lists_sizes_and_the_numbers_a_kind_takes(capsys):
     assert first.startswith("goal: 1 agent, obs_dim 17, kinds kick_to (2 numbers), shoot_goal")
     assert main(["envs", "spread"]) == 0
     assert "agents, obs_dim" in capsys.readouterr().out.splitlines()[0]
+
+
+@pytest.mark.parametrize("command", ["train", "experiment", "sweep"])
+def test_the_help_names_every_algorithm_env_and_preset(command, capsys):
+    """The lists come from the config and the experiments, not from a string typed once (the
+    help of `train` once lacked the Bester agents)."""
+    import envs_jax
+    from experiments import spread
+    from pdgn_jax.config import ALGOS
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    for name in envs_jax.names():
+        assert name in text, name
+    if command != "experiment":  # experiment runs its table's algorithms
+        for algo in ALGOS:
+            assert algo in text, algo
+    if command != "sweep":
+        for preset in spread.PRESETS:
+            assert preset in text, preset

@@ -1,6 +1,40 @@
 """The `pdgn` subcommands; each module has add_arguments(parser) and run(args)."""
 
 
+def algo_names() -> str:
+    """Every algorithm name, as the config knows them: `pdgn | pdgn-r | …` for the help."""
+    from pdgn_jax.config import ALGOS
+
+    return " | ".join(ALGOS)
+
+
+def env_names() -> str:
+    import envs_jax
+
+    return " | ".join(envs_jax.names())
+
+
+def preset_names() -> str:
+    """The presets of experiments/<env>.py: those every env has, then each env's own extras."""
+    import importlib
+
+    import envs_jax
+
+    by_env = {}
+    for env in envs_jax.names():
+        try:
+            by_env[env] = list(importlib.import_module(f"experiments.{env}").PRESETS)
+        except ModuleNotFoundError:
+            continue
+    common = [p for p in next(iter(by_env.values())) if all(p in v for v in by_env.values())]
+    extra = [
+        f"{env} also {', '.join(p for p in v if p not in common)}"
+        for env, v in by_env.items()
+        if any(p not in common for p in v)
+    ]
+    return " | ".join(common) + (f" ({'; '.join(extra)})" if extra else "")
+
+
 def add_run_arguments(parser, what: str) -> None:
     """The options `train`, `experiment` and `sweep` share: seeds, overrides, progress, and
     devices and processes (distributed.py).

@@ -12,16 +12,18 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pdgn_jax.commands import add_run_arguments, exit_code, seed_list
+from pdgn_jax.commands import add_run_arguments, env_names, exit_code, preset_names, seed_list
 from pdgn_jax.errors import TrainingFailed, UserError
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--env", default="spread", help="environment (default spread)")
+    parser.add_argument(
+        "--env", default="spread", help=f"{env_names()} (default spread); see `pdgn envs`"
+    )
     parser.add_argument(
         "--preset",
         default="paper",
-        help="paper | quick | smoke (spread also tuned; default paper): experiments/<env>.py",
+        help=f"{preset_names()}; default paper: experiments/<env>.py",
     )
     add_run_arguments(parser, "per algorithm")
     parser.add_argument(

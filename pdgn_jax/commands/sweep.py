@@ -5,12 +5,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pdgn_jax.commands import add_run_arguments, seed_list
+from pdgn_jax.commands import add_run_arguments, algo_names, env_names, seed_list
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--env", default="spread", help="environment (default spread)")
-    parser.add_argument("--algo", default="pdgn", help="algorithm (default pdgn)")
+    parser.add_argument(
+        "--env", default="spread", help=f"{env_names()} (default spread); see `pdgn envs`"
+    )
+    parser.add_argument("--algo", default="pdgn", help=f"{algo_names()} (default pdgn)")
     parser.add_argument(
         "--preset", default="quick", help="a preset of experiments/<env>.py (default quick)"
     )

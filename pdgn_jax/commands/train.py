@@ -5,7 +5,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from pdgn_jax.commands import add_run_arguments, exit_code, seed_list
+from pdgn_jax.commands import (
+    add_run_arguments,
+    algo_names,
+    env_names,
+    exit_code,
+    preset_names,
+    seed_list,
+)
 from pdgn_jax.errors import UserError
 
 # what --resume refuses: the run directory's config.json already fixes each of these
@@ -13,13 +20,11 @@ _FIXED_BY_RUN = ("env", "algo", "preset", "out", "seeds", "first_seed")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--env", help="environment (default spread); see `pdgn envs`")
-    parser.add_argument(
-        "--algo", help="pdgn | pdgn-r | pdqn | dqn | os-scripted | random (default pdgn)"
-    )
+    parser.add_argument("--env", help=f"{env_names()} (default spread); see `pdgn envs`")
+    parser.add_argument("--algo", help=f"{algo_names()} (default pdgn)")
     parser.add_argument(
         "--preset",
-        help="paper | quick | smoke (spread also tuned; default paper): experiments/<env>.py",
+        help=f"{preset_names()}; default paper: experiments/<env>.py",
     )
     add_run_arguments(parser, "in one program")
     parser.add_argument(
