@@ -329,6 +329,8 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
     losses = applicable_losses(config)
     eta = Eta(config.episodes, config.warmup_episodes)
     episode, first_chunk, chunks, stop = start, True, 0, False
+    # a gradient step has been taken (a resumed run past its warm-up episodes has learned)
+    learned = start > config.warmup_episodes or not config.learns
     while episode < config.episodes and not signals.requested:
         n = min(config.chunk_episodes, config.episodes - episode)
         tic = time.perf_counter()
@@ -377,10 +379,9 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
         chunks += 1
         stop = run.max_chunks is not None and chunks >= run.max_chunks
         run.bar.update(n)
-        run.bar.set_postfix_str(
-            f"{format_eta(eta.remaining(episode))}, {_postfix(metrics, n / seconds)}",
-            refresh=False,
-        )
+        postfix = _postfix(metrics, n / seconds, learned)
+        learned = learned or bool(np.any(np.asarray(metrics.get("gradient_steps", 1)) > 0))
+        run.bar.set_postfix_str(f"{format_eta(eta.remaining(episode))}, {postfix}", refresh=False)
         crossed = episode // config.ckpt_every > previous // config.ckpt_every
         if crossed or episode >= config.episodes or signals.requested or stop:
             # the rows a checkpoint covers reach the disk before it does
@@ -427,11 +428,21 @@ def _note_lane_failures(run: _Run, metrics: dict, first_episode: int, losses) ->
         write_atomic(run.run_dir / LANE_FAILURES, json.dumps(merged, indent=2) + "\n")
 
 
-def _postfix(metrics: dict, episodes_per_s: float) -> str:
+def _postfix(metrics: dict, episodes_per_s: float, learned_before: bool = True) -> str:
+    """The bar's text after a chunk. The last evaluation is marked "(untrained)" when no
+    gradient step came before it (this chunk's `gradient_steps` up to it, and `learned_before`:
+    some step in an earlier chunk): a warm-up evaluation is the initial policy's, often below
+    random, and says nothing about learning."""
     last_train = np.asarray(metrics["train_reward"])[-1]
     train = f"{float(np.mean(last_train)):.2f}" if np.all(np.isfinite(last_train)) else "-"
     tests = np.asarray(metrics["test_reward"])
-    finite = [row for row in tests if np.all(np.isfinite(row))]
-    test = f"{float(np.mean(finite[-1])):.2f}" if finite else "-"
+    finite = [e for e, row in enumerate(tests) if np.all(np.isfinite(row))]
+    test = "-"
+    if finite:
+        e = finite[-1]
+        test = f"{float(np.mean(tests[e])):.2f}"
+        steps = np.asarray(metrics.get("gradient_steps", np.ones_like(tests)))
+        if not learned_before and not np.any(steps[: e + 1] > 0):
+            test += " (untrained)"
     eps = float(np.asarray(metrics["epsilon"])[-1, 0])
     return f"{episodes_per_s:.2f} ep/s, train {train}, test {test}, ε {eps:.3f}"

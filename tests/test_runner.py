@@ -1,9 +1,10 @@
-"""runner.py's bookkeeping: which losses an algorithm writes."""
+"""runner.py's bookkeeping: which losses an algorithm writes; the progress bar's text."""
 
+import numpy as np
 import pytest
 
 from pdgn_jax.config import resolve
-from pdgn_jax.runner import applicable_losses
+from pdgn_jax.runner import _postfix, applicable_losses
 
 
 @pytest.mark.parametrize(
@@ -23,3 +24,21 @@ def test_applicable_losses(algo, losses):
 def test_pdgn_with_lambda_zero_has_no_trr_loss():
     config = resolve("spread", "pdgn", "smoke", {"trr_lambda": 0.0})
     assert "trr_loss" not in applicable_losses(config)
+
+
+def test_the_bar_marks_an_evaluation_before_any_gradient_step_untrained():
+    """During warm-up the bar's test reward is the initial policy's (spread: ~-40, below random's
+    -28.5): it says so, until the first gradient step."""
+    nan = np.nan
+    metrics = {
+        "train_reward": np.array([[-30.0], [-31.0], [-29.0]]),
+        "test_reward": np.array([[nan], [-40.0], [nan]]),
+        "epsilon": np.array([[1.0], [0.99], [0.98]]),
+        "gradient_steps": np.array([[0.0], [0.0], [5.0]]),
+    }
+    assert "test -40.00 (untrained)," in _postfix(metrics, 1.0, learned_before=False)
+    assert "test -40.00," in _postfix(metrics, 1.0, learned_before=True)
+    stepped = {**metrics, "gradient_steps": np.array([[0.0], [5.0], [5.0]])}
+    assert "test -40.00," in _postfix(stepped, 1.0, learned_before=False)
+    none = {**metrics, "test_reward": np.full((3, 1), nan)}
+    assert "test -," in _postfix(none, 1.0, learned_before=False)
