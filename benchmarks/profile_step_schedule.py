@@ -105,12 +105,8 @@ def ops(args):
         trainer, state = filled(args.env, 10, 400)
         run = updates_program(trainer)
         fargs = (state.seeds.agent, state.seeds.buffer, jax.random.split(jax.random.PRNGKey(1), 10))
-        if args.seeds == 1:
-            run = jax.vmap(run)
-            fargs = jax.tree.map(lambda x: x[:1], fargs)
-        else:
-            run = jax.vmap(run)
-            fargs = jax.tree.map(lambda x: x[: args.seeds], fargs)
+        run = jax.vmap(run)  # one seed too (a vmap of 1), as § 2 of the write-up measured it
+        fargs = jax.tree.map(lambda x: x[: args.seeds], fargs)
         compiled = jax.jit(run).lower(*fargs).compile()
         jax.block_until_ready(compiled(*fargs))
         hlo = compiled.as_text()
