@@ -122,6 +122,15 @@ class _Run:
     lane_failures: dict[int, dict] | None = None  # lane_failures.json as read at the start
     # {"backend", "seed_axis"} this process runs with (devices.py), in every timing.jsonl row
     placement: dict = field(default_factory=dict)
+    # `--log` (loggers.py): the kinds asked for, and the loggers open (process 0 only)
+    log_to: tuple[str, ...] = ()
+    loggers: list = field(default_factory=list)
+
+    def append_rows(self, rows: list[dict]) -> None:
+        """Rows to metrics.jsonl (the record), then to every logger."""
+        self.metrics_log.append(rows)
+        for logger in self.loggers:
+            logger.write(rows)
 
     def init_state(self):
         if self.lane_configs is None:
@@ -197,6 +206,7 @@ def run_training(
     max_chunks: int | None = None,
     lanes: tuple[list[int], list[TrainConfig]] | None = None,
     devices: str | int | None = None,
+    log_to: Sequence[str] = (),
 ) -> dict:
     """Train `config` for every seed (vmapped) into `run_dir`; returns the summary.
 
@@ -209,13 +219,15 @@ def run_training(
     the directory's lock throughout (one process per run directory).
 
     `devices` (`--devices N|all`, default all) is how many of this process's devices the lanes
-    are laid out over (devices.py); the results do not depend on it."""
+    are laid out over (devices.py); the results do not depend on it. `log_to` names the
+    experiment loggers (`--log tensorboard wandb`, loggers.py) that get the rows too."""
     run_dir = Path(run_dir)
     layout = Layout.for_run(len(seeds), devices)
     if not primary():  # process 0 speaks and writes for a multi-process run
         log, progress = (lambda *_: None), False
     with hold(run_dir, log), _Signals() as signals, contextlib.closing(layout):
         run = _Run(Trainer(config), config, list(seeds), run_dir, signals, max_chunks, layout)
+        run.log_to = tuple(log_to)
         return _run(run, resume, progress, log, lanes)
 
 
@@ -320,6 +332,12 @@ def _open_and_train(run: _Run, resume, progress, log, files) -> tuple[str, str, 
     _closing(files, run.timing_log.close)
     run.bar = progress_bar(config.episodes, start, f"{config.env}/{config.algo}", progress)
     _closing(files, run.bar.close)
+    if run.log_to and primary():
+        from pdgn_jax.loggers import open_loggers
+
+        run.loggers = open_loggers(run.log_to, run_dir, run.seeds, config, start, METRIC_KEYS)
+        for logger in run.loggers:
+            _closing(files, logger.close)
     return _loop(run, state, start)
 
 
@@ -354,14 +372,14 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
             failure = _first_failure(metrics, episode, seeds, losses, config)
         if failure:
             bad_episode, bad_seed, key = failure
-            run.metrics_log.append([r for r in rows if r["episode"] < bad_episode])
+            run.append_rows([r for r in rows if r["episode"] < bad_episode])
             return (
                 "failed",
                 f"non-finite {key} at episode {bad_episode} (seed {bad_seed}); the run stopped"
                 f" and keeps its last good checkpoint {run.kept()}",
                 "non-finite",
             )
-        run.metrics_log.append(rows)
+        run.append_rows(rows)
         run.timing_log.append(
             [
                 {

@@ -57,6 +57,19 @@ def add_run_arguments(parser, what: str) -> None:
     add_scale_out_arguments(parser)
 
 
+def add_log_argument(parser) -> None:
+    """`--log tensorboard|wandb …`: experiment loggers beside metrics.jsonl (loggers.py)."""
+    parser.add_argument(
+        "--log",
+        nargs="+",
+        choices=("tensorboard", "wandb"),
+        default=[],
+        metavar="tensorboard|wandb",
+        help="also log each seed's rows to TensorBoard (RUN/tensorboard/) or Weights & Biases "
+        "(offline unless WANDB_MODE is set; RUN/wandb/); extras [tensorboard] / [wandb]",
+    )
+
+
 def seed_list(args) -> list[int]:
     from pdgn_jax.errors import UserError
 

@@ -12,7 +12,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pdgn_jax.commands import add_run_arguments, env_names, exit_code, preset_names, seed_list
+from pdgn_jax.commands import (
+    add_log_argument,
+    add_run_arguments,
+    env_names,
+    exit_code,
+    preset_names,
+    seed_list,
+)
 from pdgn_jax.errors import TrainingFailed, UserError
 
 
@@ -26,6 +33,7 @@ def add_arguments(parser) -> None:
         help=f"{preset_names()}; default paper: experiments/<env>.py",
     )
     add_run_arguments(parser, "per algorithm")
+    add_log_argument(parser)
     parser.add_argument(
         "--algos", nargs="+", metavar="ALGO", help="a subset of the table's algorithms"
     )
@@ -95,6 +103,7 @@ def run(args) -> int:
                     resume=resume,
                     progress=not args.no_progress,
                     devices=args.devices,
+                    log_to=args.log,
                 )
             except TrainingFailed as e:
                 print(f"pdgn: {algo}: failed: {e}; going on with the other algorithms")

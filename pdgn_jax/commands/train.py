@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from pdgn_jax.commands import (
+    add_log_argument,
     add_run_arguments,
     algo_names,
     env_names,
@@ -27,6 +28,7 @@ def add_arguments(parser) -> None:
         help=f"{preset_names()}; default paper: experiments/<env>.py",
     )
     add_run_arguments(parser, "in one program")
+    add_log_argument(parser)
     parser.add_argument(
         "--out", type=Path, help="run directory (default runs/<env>-<algo>-<preset>-<time>)"
     )
@@ -69,6 +71,7 @@ def run(args) -> int:
             resume=args.resume is not None,
             progress=not args.no_progress,
             devices=args.devices,
+            log_to=args.log,
         )
     if summary["status"] == "interrupted":
         return exit_code(summary)
