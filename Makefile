@@ -17,7 +17,7 @@ RUN    ?=
 ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment report render bench-env bench-train \
-	bench-engagement-paper install-peers install-torch install-cuda constraints clean FORCE
+	bench-engagement-paper install-peers install-torch install-cuda install-original constraints clean FORCE
 
 # The venv is (re)built when it is missing, when the project's requirements change, and when it
 # runs another Python (major.minor) than the one wanted: PYTHON's when given (`make install
@@ -107,6 +107,21 @@ bench-engagement-paper: install
 # PyTorch (CPU wheel) for bench-train's side-by-side; kept out of install and test.
 install-torch: install
 	$(PIP) install torch==2.13.0
+
+# cycraig/MP-DQN's original PyTorch agents on cycraig/gym-platform and gym-goal, for
+# benchmarks/pamdp_original.py and benchmarks/record_pamdp_fixtures.py (docs/pamdp-original.md),
+# in a venv of their own: gym 0.26 (the oldest that installs here), numpy < 2 (gym 0.26 breaks on
+# 2), torch CPU. Never part of install or test; the checkouts are given to the scripts by path.
+ORIG_VENV  ?= .venv-orig
+ORIG_PY    := $(ORIG_VENV)/bin/python
+ORIG_STAMP := $(ORIG_VENV)/.installed
+$(ORIG_STAMP): benchmarks/pamdp_original_requirements.txt
+	test -x $(ORIG_PY) || $(PYTHON) -m venv $(ORIG_VENV)
+	$(ORIG_PY) -m pip install -q --upgrade pip
+	$(ORIG_PY) -m pip install -r benchmarks/pamdp_original_requirements.txt
+	touch $(ORIG_STAMP)
+
+install-original: $(ORIG_STAMP)
 
 # The CUDA build of the pinned jax, for an NVIDIA GPU (docs/gpu.md); kept out of install and test.
 # jax[cuda12] under constraints.txt is jax[cuda12]==the pinned version: the extra pins its

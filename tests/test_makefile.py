@@ -79,3 +79,20 @@ def test_install_cuda_adds_the_cuda_build_of_the_pinned_jax(tmp_path, venv_311):
         assert "rebuilding" not in out and "-m venv" not in out
     fresh = dry_install(tmp_path / "new")  # no venv yet: the whole default install
     assert "-e '.[dev]'" in fresh and "jax[cuda" not in fresh
+
+
+def test_install_original_builds_its_own_venv_and_install_never_does(tmp_path):
+    """The original MP-DQN's venv (torch, gym 0.26) is its own target and its own folder; the
+    default install and the test suite never touch it (checked with `make -n`)."""
+    orig = tmp_path / "orig"
+    done = make_install(tmp_path / "venv", f"ORIG_VENV={orig}", target="install-original")
+    out = done.stdout + done.stderr
+    assert done.returncode == 0, out
+    assert f"{orig}/bin/python -m pip install -r benchmarks/pamdp_original_requirements.txt" in out
+    assert "-e '.[dev]'" not in out  # the project is not installed there
+    requirements = (REPO / "benchmarks" / "pamdp_original_requirements.txt").read_text()
+    assert "torch==" in requirements and "gym==0.26.2" in requirements
+    for target in ("install", "test"):
+        plain = dry_install(tmp_path / "new", f"ORIG_VENV={orig}") if target == "install" else ""
+        plain += make_install(tmp_path / "new", f"ORIG_VENV={orig}", target=target).stdout
+        assert str(orig) not in plain and "pamdp_original" not in plain and "torch" not in plain
