@@ -6,6 +6,10 @@ import json
 from pathlib import Path
 
 BESTER_ALGOS = ("bester-mpdqn", "bester-pdqn")
+# cycraig/MP-DQN's own code under the same protocol (benchmarks/pamdp_original.py writes its
+# runs; not trainable here): it gets the learner's settings so that the report's "changed from
+# the preset" column shows where its config.json departs from bester-mpdqn's
+ORIGINAL_ALGOS = ("original-mpdqn",)
 PUBLISHED = json.loads((Path(__file__).with_name("pamdp_published.json")).read_text())
 
 COMMON = {  # their run scripts' schedule, evaluation and exploration, on both domains
@@ -36,7 +40,11 @@ def presets(domain: dict, learner: dict) -> dict:
     """paper (their protocol: COMMON + the domain's settings; Bester's agents get their learner,
     the P-DGN paper's `pdqn` and `pdgn` keep their own), quick (a first look) and smoke (tests)."""
     bester = {**LEARNER, **learner}
-    paper = {**COMMON, **domain, "algo_overrides": {a: bester for a in BESTER_ALGOS}}
+    paper = {
+        **COMMON,
+        **domain,
+        "algo_overrides": {a: bester for a in (*BESTER_ALGOS, *ORIGINAL_ALGOS)},
+    }
     tiny = {"critic_hidden": (16,), "policy_hidden": (16,)}
     return {
         "paper": paper,

@@ -35,6 +35,9 @@ DISPLAY_NAMES = {
     # last, so the colours and columns of the algorithms above stay as they were
     "bester-pdqn": "P-DQN (Bester)",
     "bester-mpdqn": "MP-DQN (Bester)",
+    # cycraig/MP-DQN's own PyTorch code, run by benchmarks/pamdp_original.py into run directories
+    # of this format (docs/pamdp-original.md): reported like any algorithm, never trained here
+    "original-mpdqn": "MP-DQN (original code)",
 }
 ALGO_ORDER = list(DISPLAY_NAMES)  # the paper's column order; unknown algorithms follow, sorted
 # keys that legitimately differ between two runs of one algorithm that are merged
