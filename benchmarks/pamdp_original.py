@@ -427,6 +427,13 @@ def train(args) -> int:
     if (out / "summary.json").exists() and not args.force:
         raise Problem(f"{out} holds a finished run (summary.json); --force to overwrite")
     out.mkdir(parents=True, exist_ok=True)
+    import fcntl
+
+    lock = open(out / "run.lock", "w")  # one process per run directory, as ours (pdgn.lock)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise Problem(f"{out} is in use by another process (run.lock)") from None
     config = run_config(args.env, [args.seed], opts, protocol)
     config["original"]["torch"] = torch.__version__
     checkpoint = out / "checkpoint.pkl"
@@ -521,6 +528,9 @@ def train(args) -> int:
             with open(tmp, "wb") as f:
                 pickle.dump(state, f)
             tmp.replace(checkpoint)
+            if args.stop_at and i + 1 >= args.stop_at:
+                print(f"{args.env} seed {args.seed}: stopped at episode {i + 1} (--stop-at)")
+                return 0
     metrics.close()
     timing.close()
     wall = time.time() - start
@@ -681,6 +691,13 @@ def main(argv=None) -> int:
     t.add_argument("--episodes", type=int, default=PROTOCOL["episodes"])
     t.add_argument("--out", required=True, help="the run directory to write")
     t.add_argument("--force", action="store_true", help="overwrite a finished run")
+    t.add_argument(
+        "--stop-at",
+        type=int,
+        metavar="N",
+        help="stop at the first checkpoint at or past episode N; the same command without it "
+        "goes on to --episodes (breadth first over seeds)",
+    )
     t.add_argument("--quick", action="store_true", help="tiny evaluations (a smoke test)")
     t.add_argument("--eval-every", type=int, default=PROTOCOL["eval_every"], help="with --quick")
     for name, (var, _) in REPOS.items():
