@@ -21,13 +21,15 @@ chosen before the update on transition t) and, on Platform, the registration's T
 whose `done` their loop stores as terminal. What is ours: greedy evaluations every `eval_every`
 episodes and the final `final_eval_episodes` (experiments/bester_protocol.py's paper preset), on a
 separate env instance, with the agent's random state restored afterwards, so evaluating changes
-nothing in training. gym 0.26 is the oldest gym that installs here; its wrappers' step/reset speak
-another API, so the env classes are instantiated directly and stepped by hand (gym 0.10's
-TimeLimit re-done here), and each env gets `np.random.RandomState(seed)` as gym 0.10's seeding
-gave (gym 0.26's Generator lacks `random_sample`, which Goal's keeper calls).
+nothing in training. Their code was written for gym 0.10.5; under this venv's gym 0.26.2 its
+wrappers' step/reset speak another API, so the env classes are instantiated directly and stepped
+by hand (gym 0.10's TimeLimit re-done here), and each env gets `np.random.RandomState(seed)`, as
+gym 0.10's seeding gave (gym 0.26's Generator lacks `random_sample`, which Goal's keeper calls).
 
-`pack` keeps of one or more run directories only what `pdgn report` reads (each episode's train
-reward, the evaluations, the config, the wall times) in one small .npz; `unpack` writes it back
+`truncate` copies a run directory (ours or theirs) cut at an evaluation episode, so that both
+sides can be reported at a budget both have reached while the long runs go on. `pack` keeps of
+one or more run directories only what `pdgn report` reads (each episode's train reward, the
+evaluations, the config, the wall times) in one small .npz; `unpack` writes it back
 as one run directory of our format (docs/run-format.md) with algo `original-mpdqn`.
 """
 
@@ -682,6 +684,55 @@ def unpack(args) -> int:
     return 0
 
 
+def truncate(args) -> int:
+    """A copy of a run directory (ours or theirs) cut after episode `--at` − 1, an evaluation
+    episode: a budget both sides have reached, for `pdgn report` while the long runs go on. Its
+    final number is that evaluation (eval_episodes greedy episodes, not final_eval_episodes)."""
+    src, out, at = Path(args.run), Path(args.out), args.at
+    if not (src / "config.json").is_file():
+        raise Problem(f"{src}: no config.json (not a run directory)")
+    config = json.loads((src / "config.json").read_text())
+    every = config.get("eval_every")
+    if not (isinstance(every, int) and at >= every and at % every == 0):
+        raise Problem(f"--at {at}: must be a multiple of the run's eval_every ({every})")
+    rows = []
+    for line in (src / "metrics.jsonl").read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            break  # a torn last line of a run still going
+        if row["episode"] < at:
+            rows.append(row)
+    finals, successes = [], []
+    for seed in config["seeds"]:
+        last = [r for r in rows if r["seed"] == seed and r["episode"] == at - 1]
+        if len(last) != 1 or last[0].get("test_reward") is None:
+            raise Problem(f"{src}: seed {seed} has no evaluation at episode {at - 1} yet")
+        finals.append(last[0]["test_reward"])
+        successes.append(last[0].get("test_success"))
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "config.json", {**config, "episodes": at})
+    with open(out / "metrics.jsonl", "w") as f:
+        f.writelines(json.dumps(r) + "\n" for r in rows)
+    summary = {
+        "env": config["env"],
+        "algo": config["algo"],
+        "preset": config.get("preset"),
+        "seeds": config["seeds"],
+        "episodes_total": at,
+        "episodes_done": at,
+        "complete": True,
+        "status": "finished",
+        "final_eval_episode": at - 1,
+        "final_test_reward": finals,
+        "final_test_success": successes,
+        "truncated_from": str(src),
+    }
+    write_json(out / "summary.json", summary)
+    print(f"{src} cut at episode {at} -> {out}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -708,9 +759,14 @@ def main(argv=None) -> int:
     u = sub.add_parser("unpack", help="a packed .npz -> one run directory of our format")
     u.add_argument("packed", metavar="FILE.npz")
     u.add_argument("--out", required=True, metavar="DIR")
+    c = sub.add_parser("truncate", help="a run directory cut at an evaluation episode (a copy)")
+    c.add_argument("run", metavar="RUN")
+    c.add_argument("--at", type=int, required=True, metavar="EPISODES")
+    c.add_argument("--out", required=True, metavar="DIR")
     args = parser.parse_args(argv)
+    commands = {"train": train, "pack": pack, "unpack": unpack, "truncate": truncate}
     try:
-        return {"train": train, "pack": pack, "unpack": unpack}[args.command](args)
+        return commands[args.command](args)
     except Problem as e:
         print(f"pamdp_original: {e}", file=sys.stderr)
         return 2

@@ -99,3 +99,37 @@ def test_pack_refuses_unfinished_or_clashing_runs(script, tmp_path, capsys):
     assert script.main(["pack", str(tmp_path / "b"), "--to", str(tmp_path / "x.npz")]) == 2
     assert "seeds [0, 0] repeat" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_truncate_reports_both_sides_at_a_budget_both_reached(script, tmp_path, capsys):
+    common = dict(env="platform", preset="paper", episodes=20, eval_every=5)
+    write_run(tmp_path / "ours", "bester-mpdqn", [0.9, 0.8], **common)
+    write_run(
+        tmp_path / "theirs",
+        "original-mpdqn",
+        [0.7],
+        episodes_done=12,
+        summary=False,
+        **{k: v for k, v in common.items()},
+    )  # still going: 12 of 20 episodes
+    for name in ("ours", "theirs"):
+        argv = [
+            "truncate",
+            str(tmp_path / name),
+            "--at",
+            "10",
+            "--out",
+            str(tmp_path / "at10" / name),
+        ]
+        assert script.main(argv) == 0
+    built, _ = report.build_report(tmp_path / "at10")
+    assert [a["name"] for a in built["algorithms"]] == ["MP-DQN (Bester)", "MP-DQN (original code)"]
+    assert {
+        e for a in built["algorithms"] for v in a["final_eval_episodes"].values() for e in v
+    } == {9}
+    assert not [w for w in built["warnings"] if "incomplete" in w]
+    argv = ["truncate", str(tmp_path / "theirs"), "--at", "15", "--out", str(tmp_path / "x")]
+    assert script.main(argv) == 2  # its evaluation at episode 14 is not there yet
+    assert "seed 0 has no evaluation at episode 14 yet" in capsys.readouterr().err
+    assert script.main([*argv[:3], "7", *argv[4:]]) == 2
+    assert "--at 7: must be a multiple of the run's eval_every (5)" in capsys.readouterr().err
