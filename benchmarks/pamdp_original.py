@@ -456,6 +456,9 @@ def train(args) -> int:
         )
         np.random.set_state(saved["np_global"])
         elapsed = saved["elapsed"]
+        if args.stop_at and first >= args.stop_at:
+            print(f"{args.env} seed {args.seed}: already at episode {first} (--stop-at)")
+            return 0
         print(f"{args.env} seed {args.seed}: resuming at episode {first}", flush=True)
     else:
         np.random.seed(args.seed)  # their run script's global seed
