@@ -45,6 +45,12 @@ import time
 from pathlib import Path
 
 ALGO = "original-mpdqn"  # pdgn_jax/report_runs.py: "MP-DQN (original code)"
+# Ablations of their loop's two structural differences from ours (docs/pamdp-original.md): the
+# flag, the variant key, the algo suffix its runs are reported under
+VARIANTS = {
+    "--act-after-update": ("act_after_update", "act-after"),  # a_{t+1} after learning from t
+    "--time-limit-bootstraps": ("time_limit_bootstraps", "tl-boot"),  # Platform's t = 200
+}
 # experiments/bester_protocol.py COMMON: the evaluation of our `paper` preset, matched here
 PROTOCOL = {"episodes": 20_000, "eval_every": 500, "eval_episodes": 20, "final_eval_episodes": 1000}
 # the checkouts: flag, environment variable, a file that must be there
@@ -290,10 +296,12 @@ class _Quiet:
         sys.stdout = self._stdout
 
 
-def episode(domain: Domain, agent, learn: bool, reward_scale: float, losses: list | None = None):
+def episode(domain: Domain, agent, learn: bool, reward_scale: float, variant: dict | None = None):
     """One episode as their run script's loop (learn) or their evaluate() (greedy) runs it:
-    a_{t+1} is chosen before agent.step learns from transition t. -> (return, success, steps)."""
-    np = domain.np
+    a_{t+1} is chosen before agent.step learns from transition t, and Platform's time limit is
+    stored as terminal; `variant` (ablations of those two, VARIANTS) changes either.
+    -> (return, success, macro-actions)."""
+    np, variant = domain.np, variant or {}
     env = domain.raw if learn else domain.eval_raw
     observe = domain.observe if learn else domain.eval_observe
     scale = domain.scale_action if learn else domain.eval_scale_action
@@ -306,23 +314,28 @@ def episode(domain: Domain, agent, learn: bool, reward_scale: float, losses: lis
     for _ in range(LOOP_STEPS[domain.name]):
         (next_obs, steps), reward, terminal, _ = env.step(scale(domain.pad_action(act, act_param)))
         t += 1
-        if limit is not None and t >= limit:
-            terminal = True  # gym 0.10's TimeLimit: its done is what their loop stores
+        ends = terminal or (limit is not None and t >= limit)  # gym 0.10's TimeLimit ends it ...
+        if not variant.get("time_limit_bootstraps"):
+            terminal = ends  # ... and its done is what their loop stores
         next_state = np.array(observe((next_obs, steps)), dtype=np.float32)
-        next_act, next_act_param, next_all = agent.act(next_state)
+        late = variant.get("act_after_update") and learn
+        if not late:
+            next_act, next_act_param, next_all = agent.act(next_state)
         if learn:
             agent.step(
                 state,
                 (act, all_params),
                 reward * reward_scale,
                 next_state,
-                (next_act, next_all),
+                (act, all_params) if late else (next_act, next_all),  # unused by their replay
                 terminal,
                 steps,
             )
+        if late:
+            next_act, next_act_param, next_all = agent.act(next_state)
         act, act_param, all_params, state = next_act, next_act_param, next_all, next_state
         total += reward
-        if terminal:
+        if ends:
             break
     if learn:
         agent.end_episode()
@@ -345,14 +358,19 @@ def evaluate(domain: Domain, agent, n: int) -> tuple[float, float]:
 # our run-directory format (docs/run-format.md), written without pdgn_jax
 
 
-def run_config(env: str, seeds: list[int], opts: dict, protocol: dict) -> dict:
+def algo_name(variant: dict) -> str:
+    """original-mpdqn, or with a suffix per ablation (reported as an algorithm of its own)."""
+    return "-".join([ALGO, *(tag for key, tag in VARIANTS.values() if variant.get(key))])
+
+
+def run_config(env: str, seeds: list[int], opts: dict, protocol: dict, variant: dict) -> dict:
     """config.json: ours for the keys both share (so `pdgn report` sets it beside ours), their
-    run script's defaults under `original`."""
+    run script's defaults under `original`, the ablations under `variant`."""
     o = opts
     return {
         "env": env,
         "env_overrides": {},
-        "algo": ALGO,
+        "algo": algo_name(variant),
         "preset": "paper",
         "seeds": seeds,
         **protocol,
@@ -375,6 +393,7 @@ def run_config(env: str, seeds: list[int], opts: dict, protocol: dict) -> dict:
         "critic_hidden": list(o["layers"]),
         "policy_hidden": list(o["layers"]),
         "original": {"script": SCRIPTS[env], "defaults": o},
+        "variant": variant,
     }
 
 
@@ -436,7 +455,10 @@ def train(args) -> int:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         raise Problem(f"{out} is in use by another process (run.lock)") from None
-    config = run_config(args.env, [args.seed], opts, protocol)
+    variant = {key: True for flag, (key, _) in VARIANTS.items() if getattr(args, key)}
+    if variant.get("time_limit_bootstraps") and TIME_LIMIT[args.env] is None:
+        raise Problem(f"--time-limit-bootstraps: {args.env} has no time limit of gym's")
+    config = run_config(args.env, [args.seed], opts, protocol, variant)
     config["original"]["torch"] = torch.__version__
     checkpoint = out / "checkpoint.pkl"
     if args.force:
@@ -477,7 +499,8 @@ def train(args) -> int:
     for i in range(first, total):
         eps = float(agent.epsilon)
         del agent.loss_func.values[:]
-        ret, _, _ = episode(domain, agent, learn=True, reward_scale=opts.get("reward_scale", 1.0))
+        scale = opts.get("reward_scale", 1.0)
+        ret, _, steps = episode(domain, agent, learn=True, reward_scale=scale, variant=variant)
         losses = agent.loss_func.values
         row = {
             "episode": i,
@@ -489,6 +512,7 @@ def train(args) -> int:
             "critic_loss": float(np.mean(losses)) if losses else None,
             "actor_loss": None,  # their update does not return it
             "trr_loss": None,
+            "steps": steps,  # macro-actions of the training episode (Platform's limit: 200)
         }
         if i % every == every - 1 or i == total - 1:
             n = protocol["final_eval_episodes"] if i == total - 1 else protocol["eval_episodes"]
@@ -543,7 +567,7 @@ def train(args) -> int:
         out / "summary.json",
         {
             "env": args.env,
-            "algo": ALGO,
+            "algo": config["algo"],
             "preset": "paper",
             "seeds": [args.seed],
             "episodes_total": total,
@@ -753,6 +777,8 @@ def main(argv=None) -> int:
         "goes on to --episodes (breadth first over seeds)",
     )
     t.add_argument("--quick", action="store_true", help="tiny evaluations (a smoke test)")
+    for flag, (key, tag) in VARIANTS.items():
+        t.add_argument(flag, dest=key, action="store_true", help=f"ablation (algo suffix -{tag})")
     t.add_argument("--eval-every", type=int, default=PROTOCOL["eval_every"], help="with --quick")
     for name, (var, _) in REPOS.items():
         t.add_argument("--" + name.replace("_", "-"), dest=name, metavar="DIR", help=f"or {var}")
