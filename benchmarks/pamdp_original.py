@@ -466,6 +466,7 @@ def train(args) -> int:
     if checkpoint.exists():
         # RESUME: everything that draws a random number or learns is in the pickle
         stored = json.loads((out / "config.json").read_text())
+        stored.setdefault("variant", {})  # written before the ablations existed
         if stored != json.loads(json.dumps(config)):
             raise Problem(f"{out} holds a run of other settings: another --out, or --force")
         with open(checkpoint, "rb") as f:
