@@ -618,6 +618,8 @@ def pack(args) -> int:
         if summary.get("status") != "finished":
             raise Problem(f"{d}: not finished (no summary.json saying so); pack finished runs only")
         shared = {k: v for k, v in cfg.items() if k != "seeds"}
+        if shared["algo"].startswith(ALGO):
+            shared.setdefault("variant", {})  # written before the ablations existed
         if config is not None and shared != config:
             raise Problem(f"{d}: its config differs from {dirs[0]}'s; pack one setting at a time")
         config = shared
