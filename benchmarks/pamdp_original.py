@@ -637,7 +637,7 @@ def pack(args) -> int:
                     if r["test_reward"] is not None
                 ]
             )
-            walls.append(summary.get("wall_seconds", math.nan))
+            walls.append(_number(summary.get("wall_seconds")))
     if len(set(seeds)) != len(seeds):
         raise Problem(f"seeds {sorted(seeds)} repeat across {', '.join(map(str, dirs))}")
     order = np.argsort(seeds)
@@ -714,6 +714,17 @@ def unpack(args) -> int:
     return 0
 
 
+def _rows(path: Path) -> list[dict]:
+    """The rows of a .jsonl up to a torn last line (a run still going); [] if there is none."""
+    rows = []
+    for line in path.read_text().splitlines() if path.exists() else []:
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
+
+
 def truncate(args) -> int:
     """A copy of a run directory (ours or theirs) cut after episode `--at` − 1, an evaluation
     episode: a budget both sides have reached, for `pdgn report` while the long runs go on. Its
@@ -725,14 +736,7 @@ def truncate(args) -> int:
     every = config.get("eval_every")
     if not (isinstance(every, int) and at >= every and at % every == 0):
         raise Problem(f"--at {at}: must be a multiple of the run's eval_every ({every})")
-    rows = []
-    for line in (src / "metrics.jsonl").read_text().splitlines():
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            break  # a torn last line of a run still going
-        if row["episode"] < at:
-            rows.append(row)
+    rows = [r for r in _rows(src / "metrics.jsonl") if r["episode"] < at]
     finals, successes = [], []
     for seed in config["seeds"]:
         last = [r for r in rows if r["seed"] == seed and r["episode"] == at - 1]
@@ -757,6 +761,8 @@ def truncate(args) -> int:
         "final_test_reward": finals,
         "final_test_success": successes,
         "truncated_from": str(src),
+        # wall time to the cut: the timing rows' seconds (one per chunk; resumes excluded)
+        "wall_seconds": sum(r["seconds"] for r in _rows(src / "timing.jsonl") if r["episode"] < at),
     }
     write_json(out / "summary.json", summary)
     print(f"{src} cut at episode {at} -> {out}")

@@ -1,0 +1,28 @@
+#!/bin/bash
+# docs/pamdp-original.md's reports: ours (runs/ENV-paper/bester-mpdqn) beside the original
+# (runs/pamdp-original/ENV[-ABLATION]/seed-*), every run cut at a budget AT that all of them
+# have reached (benchmarks/pamdp_original.py truncate; AT = 20000 is the whole run, final
+# evaluation of 1000 episodes). The original's seeds are packed into
+# docs/results/pamdp-original/ENV-AT.npz (committed), then unpacked beside ours.
+#   benchmarks/pamdp_original_report.sh ENV AT [ABLATION...]      e.g. platform 3000 act-after
+set -eu
+cd "$(dirname "$0")/.."
+env=$1 at=$2
+shift 2
+work=runs/pamdp-compare/$env-$at
+rm -rf "$work"
+for name in "" "$@"; do
+  src=runs/pamdp-original/$env${name:+-$name}
+  for seed in "$src"/seed-*; do
+    .venv/bin/python benchmarks/pamdp_original.py truncate "$seed" --at "$at" \
+      --out "$work/cut${name:+-$name}/$(basename "$seed")" > /dev/null
+  done
+  packed=docs/results/pamdp-original/$env${name:+-$name}-$at.npz
+  .venv/bin/python benchmarks/pamdp_original.py pack "$work/cut${name:+-$name}" --to "$packed"
+  .venv/bin/python benchmarks/pamdp_original.py unpack "$packed" \
+    --out "$work/report/original-mpdqn${name:+-$name}" > /dev/null
+done
+.venv/bin/python benchmarks/pamdp_original.py truncate "runs/$env-paper/bester-mpdqn" --at "$at" \
+  --out "$work/report/bester-mpdqn" > /dev/null
+out=docs/results/$env-original-$at
+.venv/bin/pdgn report "$work/report" --out "$out"
