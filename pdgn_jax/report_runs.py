@@ -38,6 +38,9 @@ DISPLAY_NAMES = {
     # cycraig/MP-DQN's own PyTorch code, run by benchmarks/pamdp_original.py into run directories
     # of this format (docs/pamdp-original.md): reported like any algorithm, never trained here
     "original-mpdqn": "MP-DQN (original code)",
+    # ablations of the original's loop (benchmarks/pamdp_original.py --act-after-update, ...)
+    "original-mpdqn-act-after": "MP-DQN (original, acting after the update)",
+    "original-mpdqn-tl-boot": "MP-DQN (original, time limit bootstraps)",
 }
 ALGO_ORDER = list(DISPLAY_NAMES)  # the paper's column order; unknown algorithms follow, sorted
 # keys that legitimately differ between two runs of one algorithm that are merged
