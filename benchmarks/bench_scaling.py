@@ -1,5 +1,5 @@
-"""Lanes over devices (pdgn_jax/devices.py): the same 4 seeds of spread's paper config on 1, 2
-and 4 forced host devices, steady-state episodes per second after the compile.
+"""Lanes over devices (pdgn_jax/driver/devices.py): the same 4 seeds of spread's paper config on 1,
+2 and 4 forced host devices, steady-state episodes per second after the compile.
 
 Each device count runs in a fresh process (XLA reads the forced device count when it starts).
 On a 2-core machine the forced devices share the same 2 cores, so this measures the layout's
@@ -26,8 +26,8 @@ PROBE = """
 import json, sys, time
 import jax
 from pdgn_jax.config import resolve
-from pdgn_jax.devices import Layout
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.devices import Layout
+from pdgn_jax.learner.trainer import Trainer
 devices, seeds, episodes, chunks, preset = (int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]),
                                              int(sys.argv[4]), sys.argv[5])
 config = resolve("spread", "pdgn", preset, {"warmup_episodes": 1, "warmup_transitions": 25})

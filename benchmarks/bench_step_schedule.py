@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from pdgn_jax.config import resolve
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.trainer import Trainer
 
 ENVS = ("platform", "goal")
 SEEDS = 10

@@ -49,9 +49,9 @@ from jax import lax
 
 import pdgn_jax  # noqa: F401  (first: sets XLA_FLAGS before JAX starts its CPU backend)
 from pdgn_jax.config import TrainConfig, resolve
-from pdgn_jax.hparams import structure
-from pdgn_jax.replay import add, sample
-from pdgn_jax.trainer import RunnerState, Trainer
+from pdgn_jax.learner.hparams import structure
+from pdgn_jax.learner.replay import add, sample
+from pdgn_jax.learner.trainer import RunnerState, Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
 TORCH_SCRIPT = ROOT / "benchmarks" / "torch_update.py"

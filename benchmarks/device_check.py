@@ -48,7 +48,7 @@ def devices(out: Path, quick: bool) -> int:
 
     import pdgn_jax  # noqa: F401  (sets its XLA:CPU flag before the backend starts)
     from pdgn_jax.config import TrainConfig
-    from pdgn_jax.devices import placement, x64_warning
+    from pdgn_jax.driver.devices import placement, x64_warning
 
     backend = jax.default_backend()
     info = {
@@ -91,8 +91,8 @@ def run_case(case: str, out: Path, quick: bool) -> int:
 
     import pdgn_jax  # noqa: F401
     from pdgn_jax.config import resolve
-    from pdgn_jax.devices import placement
-    from pdgn_jax.trainer import Trainer
+    from pdgn_jax.driver.devices import placement
+    from pdgn_jax.learner.trainer import Trainer
 
     seeds, axis = parse_case(case)
     config = resolve("spread", "pdgn", "smoke" if quick else "paper", {"seed_axis": axis})

@@ -32,13 +32,13 @@ import numpy as np
 
 from envs_jax import HybridAction
 from envs_jax.core import ConfigError
-from pdgn_jax.agents import ParamAgent
+from pdgn_jax.driver.rollout import restore_agent
+from pdgn_jax.driver.runner import load_run_config
 from pdgn_jax.errors import UserError
-from pdgn_jax.networks import policy
-from pdgn_jax.rollout import restore_agent
-from pdgn_jax.runner import load_run_config
-from pdgn_jax.schedules import epsilon as epsilon_schedule
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.agents import ParamAgent
+from pdgn_jax.learner.networks import policy
+from pdgn_jax.learner.schedules import epsilon as epsilon_schedule
+from pdgn_jax.learner.trainer import Trainer
 
 TOL = 0.05  # γ^H ≤ TOL: what a return-to-go over H steps may miss of the value, relatively
 NEAR = 0.05  # "at a bound": log_std within this of its clip; x within this share of its range

@@ -41,7 +41,7 @@ import numpy as np
 from bench_train import analytic_flops, compile_timed, cost_flops, header, run_once
 
 from pdgn_jax.config import TrainConfig, resolve
-from pdgn_jax.trainer import RunnerState, Trainer
+from pdgn_jax.learner.trainer import RunnerState, Trainer
 
 SEEDS = 5  # Table 3: 5 runs
 FIVE_SEED_BUFFER = 2_000  # transitions per seed in the 5-seed timing (paper: 100 000)

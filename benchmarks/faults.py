@@ -63,7 +63,9 @@ PHASES = ("chunk", "checkpoint", "metrics", "rewrite")
 
 # CHILD: the training process, with one kill armed inside it
 def child(phase: str, nth: int, fraction: float, argv: list[str]) -> int:
-    from pdgn_jax import checkpoint, cli, rundir, runner, trainer
+    from pdgn_jax import cli
+    from pdgn_jax.driver import checkpoint, rundir, runner
+    from pdgn_jax.learner import trainer
 
     def kill_now():
         os.kill(os.getpid(), signal.SIGKILL)
@@ -132,9 +134,9 @@ def _run(argv, phase=None, nth=0, fraction=0.0, env=None, timeout=600):
 def _final_state(run_dir: Path):
     import jax
 
-    from pdgn_jax.checkpoint import Checkpoints
-    from pdgn_jax.runner import load_run_config
-    from pdgn_jax.trainer import Trainer
+    from pdgn_jax.driver.checkpoint import Checkpoints
+    from pdgn_jax.driver.runner import load_run_config
+    from pdgn_jax.learner.trainer import Trainer
 
     config, seeds = load_run_config(run_dir)
     checkpoints = Checkpoints(run_dir, config.ckpt_keep)

@@ -44,7 +44,7 @@ import sys
 import time
 from pathlib import Path
 
-ALGO = "original-mpdqn"  # pdgn_jax/report_runs.py: "MP-DQN (original code)"
+ALGO = "original-mpdqn"  # pdgn_jax/report/runs.py: "MP-DQN (original code)"
 # Ablations of their loop's two structural differences from ours (docs/pamdp-original.md): the
 # flag, the variant key, the algo suffix its runs are reported under
 VARIANTS = {

@@ -72,8 +72,8 @@ def compare(args) -> int:
     from scipy.stats import ks_2samp
 
     import envs_jax
-    from pdgn_jax.agents import make_agent
     from pdgn_jax.config import resolve
+    from pdgn_jax.learner.registry import make_agent
 
     data = dict(np.load(args.exported))
 

@@ -20,9 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdgn_jax.rollout import record_rollout, restore_agent
-from pdgn_jax.runner import load_run_config
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.rollout import record_rollout, restore_agent
+from pdgn_jax.driver.runner import load_run_config
+from pdgn_jax.learner.trainer import Trainer
 
 
 def describe(run_dir: Path, episodes: int) -> list[str]:

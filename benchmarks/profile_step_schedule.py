@@ -26,8 +26,8 @@ import jax
 import numpy as np
 
 from pdgn_jax.config import resolve
-from pdgn_jax.replay import sample
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.replay import sample
+from pdgn_jax.learner.trainer import Trainer
 
 YNN = {
     "xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_INDIVIDUAL_DOT,"

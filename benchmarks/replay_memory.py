@@ -1,6 +1,6 @@
 """Replay memory per seed before and after the replay kept each observation once
-(pdgn_jax/replay.py): engagement paper and spread paper, field by field, from the shapes alone
-(`jax.eval_shape`: nothing is allocated).
+(pdgn_jax/learner/replay.py): engagement paper and spread paper, field by field, from the shapes
+alone (`jax.eval_shape`: nothing is allocated).
 
 "Before" is the layout up to commit 55c6185: every Transition field in every slot, o′ beside o.
 "After" is `Trainer.buffer_bytes_per_seed()`: the frame ring, the per-slot fields (neighbour
@@ -24,13 +24,14 @@ from pathlib import Path
 import jax
 
 from pdgn_jax.config import resolve
-from pdgn_jax.replay import init_buffer
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.replay import init_buffer
+from pdgn_jax.learner.trainer import Trainer
 
 SEEDS = 5
 GIB, MIB = 2**30, 2**20
 MEASURE = (
-    "import jax; from pdgn_jax.config import resolve; from pdgn_jax.trainer import Trainer; "
+    "import jax; from pdgn_jax.config import resolve; "
+    "from pdgn_jax.learner.trainer import Trainer; "
     f"s = Trainer(resolve('engagement', 'pdgn', 'paper')).init(list(range({SEEDS}))); "
     "jax.block_until_ready(s)"
 )
@@ -138,7 +139,7 @@ def main() -> None:
         + " --out docs/benchmarks/replay_memory.md`, from the shapes (`jax.eval_shape`). "
         "Before: every Transition field per slot (up to commit 55c6185). After: "
         "`Trainer.buffer_bytes_per_seed()`, observations once in a ring of "
-        "buffer_size + ⌈buffer_size/`replay_min_run`⌉ + 1 frames (`pdgn_jax/replay.py`), "
+        "buffer_size + ⌈buffer_size/`replay_min_run`⌉ + 1 frames (`pdgn_jax/learner/replay.py`), "
         "neighbour indices in int8. The sampled transitions, hence every result, are bitwise "
         "those of before (tests/test_replay.py, tests/test_replay_bitwise.py).",
         "",

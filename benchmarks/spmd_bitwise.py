@@ -1,4 +1,4 @@
-"""Why pdgn_jax/devices.py runs one single-device program per device (docs/scale-out.md).
+"""Why pdgn_jax/driver/devices.py runs one single-device program per device (docs/scale-out.md).
 
 Trains 4 seeds of spread `smoke` for 4 episodes (2 warm-up, 2 with updates) three ways and counts
 the arrays (state and metrics) that differ bitwise from the one-device run:
@@ -29,8 +29,8 @@ from jax.sharding import Mesh, NamedSharding  # noqa: E402
 from jax.sharding import PartitionSpec as P  # noqa: E402
 
 from pdgn_jax.config import resolve  # noqa: E402
-from pdgn_jax.devices import Layout  # noqa: E402
-from pdgn_jax.trainer import Trainer  # noqa: E402
+from pdgn_jax.driver.devices import Layout  # noqa: E402
+from pdgn_jax.learner.trainer import Trainer  # noqa: E402
 
 SEEDS, EPISODES = [0, 1, 2, 3], 4
 trainer = Trainer(resolve("spread", "pdgn", "smoke", {}))

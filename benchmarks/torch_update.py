@@ -1,7 +1,7 @@
 """The P-DGN gradient step in PyTorch (CPU, eager), as a reference for `bench_train.py`.
 
-The same update as `pdgn_jax.agents.ParamAgent.update` with the spread paper config (SPEC §4):
-critic TD loss (Eq. 1) against target networks on o′ with the stored graph C_t, then the actor
+The same update as `pdgn_jax.learner.agents.ParamAgent.update` with the spread paper config (SPEC
+§4): critic TD loss (Eq. 1) against target networks on o′ with the stored graph C_t, then the actor
 loss (Eq. 7) against the updated, frozen critic on reparametrised samples of the tanh-squashed
 Gaussian, + λ·TRR (Eq. 4: KL of the relation kernels' attention at o_t to a fixed target at
 o_{t+1}, online actor); global-norm clipping, Adam with the two Robbins–Monro step sizes, soft

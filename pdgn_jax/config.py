@@ -14,16 +14,15 @@ import math
 from typing import Any
 
 from envs_jax.core import ConfigError, apply_overrides
+from pdgn_jax.algorithms import ALGORITHMS, TRAINABLE
 
-ALGOS = ("pdgn", "pdgn-r", "pdqn", "dqn", "os-scripted", "random", "bester-pdqn", "bester-mpdqn")
-# Bester, James & Konidaris 2019's P-DQN and MP-DQN (agents_bester.py; docs/design.md): their
-# deterministic parameter network, inverting gradients and exploration, not the P-DGN paper's
-# Gaussian-head P-DQN baseline (`pdqn`)
-BESTER_ALGOS = ("bester-pdqn", "bester-mpdqn")
-FIXED_POLICIES = ("os-scripted", "random")  # evaluated, never trained
+# the names (pdgn_jax/algorithms.py holds them and what each is)
+ALGOS = TRAINABLE
+BESTER_ALGOS = tuple(a for a in TRAINABLE if ALGORITHMS[a].agent == "bester")
+FIXED_POLICIES = tuple(a for a in TRAINABLE if not ALGORITHMS[a].learns)  # evaluated, not trained
 # Algorithms that exist for one env only: checked in validate, so `train` refuses them before it
 # writes a run directory (the Olfati–Saber controller steers the engagement env's UAVs).
-ALGO_ENVS = {"os-scripted": ("engagement",)}
+ALGO_ENVS = {a: ALGORITHMS[a].envs for a in TRAINABLE if ALGORITHMS[a].envs}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,12 +209,12 @@ class TrainConfig:
     @property
     def relation_kernels(self) -> int:
         """Relation kernels in the actor: P-DQN's actor has none (nor has Bester et al.'s)."""
-        return 0 if self.algo in ("pdqn", *BESTER_ALGOS) else self.n_conv
+        return self.n_conv if ALGORITHMS[self.algo].kernels else 0
 
     @property
     def trr_weight(self) -> float:
         """λ of Eq. 4: P-DGN-R is P-DGN with λ = 0; P-DQN has no attention to regularise."""
-        return self.trr_lambda if self.algo == "pdgn" else 0.0
+        return self.trr_lambda if ALGORITHMS[self.algo].trr else 0.0
 
     @property
     def final_evaluations(self) -> int:

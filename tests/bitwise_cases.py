@@ -30,7 +30,7 @@ from engagement_helpers import MISSION  # noqa: E402
 from pins import machine  # noqa: E402
 
 from pdgn_jax.config import resolve  # noqa: E402
-from pdgn_jax.trainer import Trainer  # noqa: E402
+from pdgn_jax.learner.trainer import Trainer  # noqa: E402
 
 TINY = {"episodes": 6, "warmup_episodes": 2, "epoch": 2, "chunk_episodes": 3, "eval_every": 3}
 

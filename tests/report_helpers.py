@@ -5,7 +5,7 @@ from pathlib import Path
 
 from fixtures_runs import write_run  # pytest puts tests/ on sys.path (no __init__.py there)
 
-from pdgn_jax import report
+from pdgn_jax.report import experiment as report
 
 PDGN = [-1.0, -2.0, -3.0, -4.0, -5.0]
 PDQN = [-4.0, -5.5, -6.0, -7.0, -6.5]

@@ -24,11 +24,11 @@ os.environ["XLA_FLAGS"] = (
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pdgn_jax.checkpoint import Checkpoints  # noqa: E402
 from pdgn_jax.config import resolve  # noqa: E402
-from pdgn_jax.rundir import prepare_run_dir  # noqa: E402
-from pdgn_jax.runner import run_training  # noqa: E402
-from pdgn_jax.trainer import Trainer  # noqa: E402
+from pdgn_jax.driver.checkpoint import Checkpoints  # noqa: E402
+from pdgn_jax.driver.rundir import prepare_run_dir  # noqa: E402
+from pdgn_jax.driver.runner import run_training  # noqa: E402
+from pdgn_jax.learner.trainer import Trainer  # noqa: E402
 
 assert len(jax.devices()) == args.host_devices, jax.devices()
 # two chunks of 3 episodes (2 warm-up, then updates), a checkpoint after each

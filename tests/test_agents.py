@@ -10,10 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdgn_jax.agents import DQNAgent, ParamAgent, discrete_actions
 from pdgn_jax.config import make_env, resolve
-from pdgn_jax.networks import neighbourhood
-from pdgn_jax.replay import Transition
+from pdgn_jax.learner.agents import DQNAgent, ParamAgent, discrete_actions
+from pdgn_jax.learner.networks import neighbourhood
+from pdgn_jax.learner.replay import Transition
 
 
 @pytest.fixture(scope="module")

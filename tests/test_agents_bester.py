@@ -1,4 +1,4 @@
-"""Bester et al.'s P-DQN / MP-DQN (pdgn_jax/agents_bester.py): pass-through initialisation,
+"""Bester et al.'s P-DQN / MP-DQN (pdgn_jax/learner/agents_bester.py): pass-through initialisation,
 inverting gradients, multi-pass independence, their Q loss and update order, their exploration,
 the config fields; and (slow) MP-DQN learning the probe bandit on the step schedule."""
 
@@ -12,12 +12,12 @@ import pytest
 from bester_helpers import Countdown, bester_config
 
 from envs_jax.core import ConfigError
-from pdgn_jax.agents import make_agent
-from pdgn_jax.agents_bester import invert_gradients
 from pdgn_jax.config import TrainConfig, resolve
-from pdgn_jax.replay import Transition
-from pdgn_jax.schedules import epsilon as epsilon_schedule
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.agents_bester import invert_gradients
+from pdgn_jax.learner.registry import make_agent
+from pdgn_jax.learner.replay import Transition
+from pdgn_jax.learner.schedules import epsilon as epsilon_schedule
+from pdgn_jax.learner.trainer import Trainer
 
 KEY = jax.random.PRNGKey(0)
 BIAS = (0.1, -0.2, 0.3)  # x₀ = b in [−1, 1] units, one per parameter column (kick: 2, shoot: 1)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from pdgn_jax.config import resolve
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.trainer import Trainer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # as the script runs
 import engagement_paper as ep  # noqa: E402

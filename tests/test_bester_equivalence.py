@@ -1,4 +1,5 @@
-"""`bester-pdqn` / `bester-mpdqn` (pdgn_jax/agents_bester.py) against cycraig/MP-DQN's own PyTorch
+"""`bester-pdqn` / `bester-mpdqn` (pdgn_jax/learner/agents_bester.py) against cycraig/MP-DQN's own
+PyTorch
 agents, replayed from fixtures that benchmarks/record_pamdp_fixtures.py recorded from their code
 (tests/fixtures/pamdp_original/, docs/pamdp-original.md): their initial weights go into our param
 trees, their 10 batches through our update, and after every update our four networks' weights,
@@ -22,10 +23,10 @@ import numpy as np
 import pytest
 
 import envs_jax
-from pdgn_jax.agents import make_agent
-from pdgn_jax.agents_bester import BesterState
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.replay import Transition
+from pdgn_jax.learner.agents_bester import BesterState
+from pdgn_jax.learner.registry import make_agent
+from pdgn_jax.learner.replay import Transition
 
 FIXTURES = Path(__file__).parent / "fixtures" / "pamdp_original"
 CASES = [(env, algo) for env in ("platform", "goal") for algo in ("pdqn", "mpdqn")]

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from flax import struct
 
-from pdgn_jax.checkpoint import Checkpoints
+from pdgn_jax.driver.checkpoint import Checkpoints
 from pdgn_jax.errors import UserError
-from pdgn_jax.replay import Transition, init_buffer
+from pdgn_jax.learner.replay import Transition, init_buffer
 
 
 @struct.dataclass
@@ -100,7 +100,7 @@ def test_the_summary_restates_the_last_success_rate_where_the_env_reports_one(tm
     import json
 
     from pdgn_jax.config import resolve
-    from pdgn_jax.rundir import summarise
+    from pdgn_jax.driver.rundir import summarise
 
     def rows(success):
         return [

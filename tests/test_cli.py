@@ -13,9 +13,9 @@ from pathlib import Path
 import jax
 import pytest
 
-from pdgn_jax import runner
 from pdgn_jax.cli import main
 from pdgn_jax.config import TrainConfig
+from pdgn_jax.driver import runner
 
 SMOKE = ["train", "--preset", "smoke", "--seeds", "2", "--no-progress"]
 

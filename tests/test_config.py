@@ -8,7 +8,7 @@ import pytest
 from envs_jax.core import ConfigError
 from pdgn_jax.cli import main
 from pdgn_jax.config import TrainConfig, parse_sets, resolve
-from pdgn_jax.runner import load_run_config
+from pdgn_jax.driver.runner import load_run_config
 
 
 def smoke(**sets) -> TrainConfig:

@@ -1,4 +1,4 @@
-"""Lanes over devices (pdgn_jax/devices.py): the same seeds give bitwise the same metrics and
+"""Lanes over devices (pdgn_jax/driver/devices.py): the same seeds give bitwise the same metrics and
 checkpoints on 1, 2 and 4 (forced host) devices, through a resume on another device count, and
 with padding when the seeds do not divide the devices. Each case runs tests/scale_out_run.py in a
 fresh process (XLA reads the forced device count when it starts)."""
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pdgn_jax.devices import local_devices
+from pdgn_jax.driver.devices import local_devices
 from pdgn_jax.errors import UserError
 
 SCRIPT = Path(__file__).with_name("scale_out_run.py")
@@ -77,7 +77,7 @@ import os
 os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
 import jax, jax.numpy as jnp, numpy as np
 from flax import struct
-from pdgn_jax.devices import Layout
+from pdgn_jax.driver.devices import Layout
 
 @struct.dataclass
 class State:
@@ -121,8 +121,8 @@ os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
 import dataclasses
 import jax, numpy as np
 from pdgn_jax.config import resolve
-from pdgn_jax.devices import Layout
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.devices import Layout
+from pdgn_jax.learner.trainer import Trainer
 
 base = resolve("probe", "pdqn", "smoke")
 configs = [

@@ -10,12 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.config import resolve
-from pdgn_jax.networks import policy
-from pdgn_jax.rollout import record_rollout, restore_agent
-from pdgn_jax.runner import prepare_run_dir
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.rollout import record_rollout, restore_agent
+from pdgn_jax.driver.runner import prepare_run_dir
+from pdgn_jax.learner.networks import policy
+from pdgn_jax.learner.trainer import Trainer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # as the script runs
 import diagnose  # noqa: E402

@@ -9,8 +9,8 @@ import pytest
 
 import envs_jax
 from envs_jax import HybridAction
-from pdgn_jax.agents import discrete_actions
 from pdgn_jax.config import make_env, resolve
+from pdgn_jax.learner.agents import discrete_actions
 
 
 def env_of(name):

@@ -83,7 +83,7 @@ def test_pdgn_learns_and_beats_a_random_policy_on_spread_quick(tmp_path):
     only by about one random-policy standard deviation: with the paper's recipe the learned
     policies stay near the stand-still level (−27.5), far below a hand-written controller
     (−15.6). A margin of 5 points, as first written here, was never reached."""
-    from pdgn_jax.report import build_report
+    from pdgn_jax.report.experiment import build_report
 
     out = tmp_path / "quick"
     for algo in ("pdgn", "random"):

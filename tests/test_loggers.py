@@ -1,5 +1,5 @@
-"""`--log tensorboard wandb` (pdgn_jax/loggers.py): a real run's rows, read back from the event
-files with the libraries' own readers (TensorBoard's EventAccumulator; W&B's record protobuf),
+"""`--log tensorboard wandb` (pdgn_jax/driver/loggers.py): a real run's rows, read back from the
+event files with the libraries' own readers (TensorBoard's EventAccumulator; W&B's record protobuf),
 equal metrics.jsonl's, seed by seed; and a resumed run's streams hold each episode once."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import pytest
 
 from pdgn_jax.cli import main
 from pdgn_jax.config import resolve
-from pdgn_jax.rundir import prepare_run_dir, read_rows
-from pdgn_jax.runner import run_training
-from pdgn_jax.trainer import METRIC_KEYS
+from pdgn_jax.driver.rundir import prepare_run_dir, read_rows
+from pdgn_jax.driver.runner import run_training
+from pdgn_jax.learner.trainer import METRIC_KEYS
 
 pytest.importorskip("tensorboardX")
 pytest.importorskip("tensorboard")

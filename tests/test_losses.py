@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdgn_jax.losses import actor_objective, attention_kl, critic_loss, td_target, trr_loss
+from pdgn_jax.learner.losses import actor_objective, attention_kl, critic_loss, td_target, trr_loss
 
 
 def test_td_target_bootstraps_except_on_true_terminations():

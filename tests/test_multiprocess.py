@@ -34,9 +34,9 @@ def _free_port() -> int:
 def _final_arrays(run_dir: Path) -> dict:
     code = (
         "import sys, jax, numpy as np\n"
-        "from pdgn_jax.checkpoint import Checkpoints\n"
-        "from pdgn_jax.runner import load_run_config\n"
-        "from pdgn_jax.trainer import Trainer\n"
+        "from pdgn_jax.driver.checkpoint import Checkpoints\n"
+        "from pdgn_jax.driver.runner import load_run_config\n"
+        "from pdgn_jax.learner.trainer import Trainer\n"
         "config, seeds = load_run_config(__import__('pathlib').Path(sys.argv[1]))\n"
         "c = Checkpoints(sys.argv[1], 3); s = c.restore(Trainer(config).init(seeds)); c.close()\n"
         "np.savez(sys.argv[2], **{jax.tree_util.keystr(p): np.asarray(x)\n"

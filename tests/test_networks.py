@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdgn_jax.networks import Actor, Critic, RelationKernel, neighbourhood, policy
+from pdgn_jax.learner.networks import Actor, Critic, RelationKernel, neighbourhood, policy
 
 N, D, K = 5, 6, 3
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from fixtures_runs import write_run
 
-from pdgn_jax import report
+from pdgn_jax.report import experiment as report
 
 SCRIPT = Path(__file__).parents[1] / "benchmarks" / "pamdp_original.py"
 
@@ -23,7 +23,7 @@ def script():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     # nothing of the original's world (nor of ours) is imported until a command runs
-    assert not {"torch", "gym", "pdgn_jax.trainer"} & (set(sys.modules) - before)
+    assert not {"torch", "gym", "pdgn_jax.learner.trainer"} & (set(sys.modules) - before)
     return module
 
 

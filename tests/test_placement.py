@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pdgn_jax.config import TrainConfig, resolve
-from pdgn_jax.devices import placement, x64_warning
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.devices import placement, x64_warning
+from pdgn_jax.learner.trainer import Trainer
 
 
 @pytest.mark.parametrize("backend, axis", [("cpu", "map"), ("gpu", "vmap")])

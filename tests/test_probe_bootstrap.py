@@ -9,10 +9,10 @@ import pytest
 
 import envs_jax
 from envs_jax import HybridAction
-from pdgn_jax.agents import ParamAgent
 from pdgn_jax.config import make_env, resolve
-from pdgn_jax.replay import Transition
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.agents import ParamAgent
+from pdgn_jax.learner.replay import Transition
+from pdgn_jax.learner.trainer import Trainer
 
 TWO_STEPS = {"max_steps": 2}
 

@@ -22,13 +22,13 @@ from envs_jax.fire import HIT, NO_FIRE
 from envs_jax.goal import GoalConfig
 from envs_jax.platform import PlatformConfig
 from envs_jax.spread import SpreadConfig
-from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
 from pdgn_jax.commands.render import record
 from pdgn_jax.config import resolve
-from pdgn_jax.rollout import restore_agent
-from pdgn_jax.runner import prepare_run_dir
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.rollout import restore_agent
+from pdgn_jax.driver.runner import prepare_run_dir
+from pdgn_jax.learner.trainer import Trainer
 
 SEEDS = [3, 5]
 RED = to_rgb(render.RED)  # fire rays; agents in collision
@@ -365,7 +365,7 @@ def test_animation_of_a_hand_made_episode(tmp_path):
 
 def test_library_code_and_benchmarks_import_nothing_from_commands():
     """Layering: commands/ are thin wrappers; what they share with benchmarks (restoring an agent,
-    recording its rollout) lives below them, in pdgn_jax.rollout."""
+    recording its rollout) lives below them, in pdgn_jax.driver.rollout."""
     import ast
     from pathlib import Path
 

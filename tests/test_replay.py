@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from envs_jax import HybridAction
 from pdgn_jax.config import resolve
-from pdgn_jax.replay import Transition, add, buffer_bytes, init_buffer, sample
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.replay import Transition, add, buffer_bytes, init_buffer, sample
+from pdgn_jax.learner.trainer import Trainer
 
 N, D = 2, 3
 

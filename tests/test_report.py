@@ -14,8 +14,9 @@ from fixtures_runs import write_run
 from report_helpers import DQN, PDGN, PDQN, experiment
 from scipy import stats as sps
 
-from pdgn_jax import plots, report, stats
 from pdgn_jax.cli import main
+from pdgn_jax.report import experiment as report
+from pdgn_jax.report import plots, stats
 
 
 def test_table_by_hand(tmp_path):
@@ -111,7 +112,8 @@ def test_paper_tables_transcribed():
 
 def test_report_does_not_import_jax():
     code = (
-        "import sys, pdgn_jax.report, pdgn_jax.plots, pdgn_jax.stats, pdgn_jax.commands.report;"
+        "import sys, pdgn_jax.report.experiment, pdgn_jax.report.plots, pdgn_jax.report.stats, "
+        "pdgn_jax.commands.report;"
         "assert not any(m.split('.')[0] in ('jax', 'flax') for m in sys.modules)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

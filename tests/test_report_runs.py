@@ -1,5 +1,5 @@
 """Which runs and seeds the report loads, merges and leaves out, and what it warns about
-(pdgn_jax/report_runs.py), on synthetic run directories (tests/fixtures_runs.py)."""
+(pdgn_jax/report/runs.py), on synthetic run directories (tests/fixtures_runs.py)."""
 
 import json
 import math
@@ -10,8 +10,8 @@ from fixtures_runs import write_run
 from report_helpers import DQN, PDGN, PDQN, experiment, warnings_of
 from scipy import stats as sps
 
-from pdgn_jax import report
 from pdgn_jax.cli import main
+from pdgn_jax.report import experiment as report
 
 
 def test_final_window_averages_last_k(tmp_path):

@@ -1,4 +1,4 @@
-"""The sweep report (pdgn_jax/report_sweep.py, plots_sweep.py) on synthetic sweep directories:
+"""The sweep report (pdgn_jax/report/sweep.py, plots_sweep.py) on synthetic sweep directories:
 sweep.json as the sweep command writes it, one run per point by tests/fixtures_runs.py.
 
 write_run's default test curve for a final value f is f − 7.5, f − 5, f − 2.5, f (episodes 4, 9,
@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from fixtures_runs import write_run
 
-from pdgn_jax import plots_sweep, report_sweep, stats
 from pdgn_jax.cli import main
-from pdgn_jax.report_runs import ReportError
+from pdgn_jax.report import plots_sweep, stats
+from pdgn_jax.report import sweep as report_sweep
+from pdgn_jax.report.runs import ReportError
 
 SEEDS = [0, 1, 2]
 HEAD = {"env": "spread", "algo": "pdgn", "preset": "quick"}  # what every sweep.json names
@@ -271,7 +272,7 @@ def test_cli_hook_writes_the_sweep_report(tmp_path, capsys):
 
 def test_sweep_report_does_not_import_jax():
     code = (
-        "import sys, pdgn_jax.report_sweep, pdgn_jax.plots_sweep;"
+        "import sys, pdgn_jax.report.sweep, pdgn_jax.report.plots_sweep;"
         "assert not any(m.split('.')[0] in ('jax', 'flax') for m in sys.modules)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pdgn_jax.config import resolve
-from pdgn_jax.runner import _postfix, applicable_losses
+from pdgn_jax.driver.runner import _postfix, applicable_losses
 
 
 @pytest.mark.parametrize(

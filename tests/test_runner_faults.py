@@ -20,14 +20,14 @@ import orbax.checkpoint as ocp
 import pytest
 from test_cli import SMOKE, corrupt, one_line_error
 
-from pdgn_jax import rundir, runner
-from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.cli import main
 from pdgn_jax.config import resolve
-from pdgn_jax.progress import Eta, format_eta
-from pdgn_jax.rundir import LOCK_NAME, AppendLog, hold, read_jsonl, write_atomic
-from pdgn_jax.runner import _first_failure, _Signals, prepare_run_dir, run_training
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver import rundir, runner
+from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.progress import Eta, format_eta
+from pdgn_jax.driver.rundir import LOCK_NAME, AppendLog, hold, read_jsonl, write_atomic
+from pdgn_jax.driver.runner import _first_failure, _Signals, prepare_run_dir, run_training
+from pdgn_jax.learner.trainer import Trainer
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.schedules import epsilon, optimizer, soft_update, step_sizes
+from pdgn_jax.learner.schedules import epsilon, optimizer, soft_update, step_sizes
 
 
 def test_epsilon_is_linear_per_episode_and_floored():

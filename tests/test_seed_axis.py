@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from envs_jax.core import ConfigError
-from pdgn_jax import runner, sweep
 from pdgn_jax.cli import main
 from pdgn_jax.config import TrainConfig, resolve, same_run
-from pdgn_jax.rundir import prepare_run_dir
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver import runner, sweep
+from pdgn_jax.driver.rundir import prepare_run_dir
+from pdgn_jax.learner.trainer import Trainer
 
 
 def train(seed_axis: str, algo: str):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from pdgn_jax import stats
+from pdgn_jax.report import stats
 
 
 def test_summary_row_by_hand():

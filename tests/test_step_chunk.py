@@ -1,5 +1,5 @@
-"""The "step" schedule's lock-step chunk (pdgn_jax/step_chunk.py): every seed's numbers bitwise
-those of the per-episode chunk it replaced (each seed's episodes one at a time, Trainer's
+"""The "step" schedule's lock-step chunk (pdgn_jax/learner/step_chunk.py): every seed's numbers
+bitwise those of the per-episode chunk it replaced (each seed's episodes one at a time, Trainer's
 `episodes_chunk`), across chunks and evaluation segments, and independent of the other seeds."""
 
 import dataclasses
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from bester_helpers import Countdown, bester_config
 
-from pdgn_jax.step_chunk import is_eval, segment_end
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.learner.step_chunk import is_eval, segment_end
+from pdgn_jax.learner.trainer import Trainer
 
 # two chunks of 6 episodes (one program); evaluations after episodes 4, 9 and 11 (the last): the
 # first chunk has two segments (0-4, 5), the second two (6-9, 10-11)
@@ -71,8 +71,10 @@ def test_the_lock_step_gives_the_per_episode_chunks_bits(trainer, lockstep):
 
 
 def test_a_seed_gets_the_same_bits_alone_as_beside_others(trainer, lockstep):
+    """Seed 1 beside copies of itself (in the first lane, where it was the second; the same
+    program, no compile) against seed 1 beside seeds 0 and 2, whose episodes end elsewhere."""
     state, metrics = lockstep
-    alone_state, alone = train(trainer, (1,), trainer.train_chunk)
+    alone_state, alone = train(trainer, (1, 1, 1), trainer.train_chunk)
     for key in metrics:
         np.testing.assert_array_equal(alone[key][:, 0], metrics[key][:, 1], err_msg=key)
     for x, y in zip(jax.tree.leaves(alone_state.seeds), jax.tree.leaves(state.seeds)):

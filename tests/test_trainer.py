@@ -7,9 +7,9 @@ import pytest
 from engagement_helpers import MISSION
 
 from pdgn_jax.config import resolve
-from pdgn_jax.replay import add, init_buffer
-from pdgn_jax.runner import read_rows, run_training
-from pdgn_jax.trainer import Trainer, make_train
+from pdgn_jax.driver.runner import read_rows, run_training
+from pdgn_jax.learner.replay import add, init_buffer
+from pdgn_jax.learner.trainer import Trainer, make_train
 
 
 def leaves(tree):
@@ -66,7 +66,7 @@ def test_resumed_run_ends_exactly_like_an_uninterrupted_one(smoke, tmp_path):
     assert read_rows(tmp_path / "full" / "metrics.jsonl") == read_rows(part_dir / "metrics.jsonl")
     assert resumed["final_test_reward"] == full["final_test_reward"]
     # and the parameters: restore both final checkpoints and compare every leaf
-    from pdgn_jax.checkpoint import Checkpoints
+    from pdgn_jax.driver.checkpoint import Checkpoints
 
     like = Trainer(smoke).init([0, 1])
     a = Checkpoints(tmp_path / "full", 3).restore(like)

@@ -12,8 +12,8 @@ from bester_helpers import Countdown, bester_config
 from pins import assert_close_to_recorded
 
 from pdgn_jax.config import resolve
-from pdgn_jax.runner import _first_failure
-from pdgn_jax.trainer import Trainer
+from pdgn_jax.driver.runner import _first_failure
+from pdgn_jax.learner.trainer import Trainer
 
 KEY = jax.random.PRNGKey(0)
 

@@ -4,7 +4,7 @@ Platform (Masson et al. 2016).
 Everything here takes numpy arrays (an `Episode`) and computes nothing in JAX: record an episode
 with any policy (`pdgn render` replays a run's greedy evaluation), then draw frames, a GIF
 (matplotlib's Agg canvas and PillowWriter, no ffmpeg) or a still PNG. matplotlib is used through
-its object API (no pyplot, no global backend state), as in `pdgn_jax/plots.py`.
+its object API (no pyplot, no global backend state), as in `pdgn_jax/report/plots.py`.
 
 Frame t shows the state s_t and what the agents do in it: the fire rays are the shots of the
 action a_t, which the env resolves on exactly this geometry; the reward in the title is the

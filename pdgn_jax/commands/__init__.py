@@ -2,10 +2,10 @@
 
 
 def algo_names() -> str:
-    """Every algorithm name, as the config knows them: `pdgn | pdgn-r | …` for the help."""
-    from pdgn_jax.config import ALGOS
+    """Every algorithm `train` takes (pdgn_jax/algorithms.py): `pdgn | pdgn-r | …` for the help."""
+    from pdgn_jax.algorithms import TRAINABLE
 
-    return " | ".join(ALGOS)
+    return " | ".join(TRAINABLE)
 
 
 def env_names() -> str:
@@ -52,7 +52,7 @@ def add_run_arguments(parser, what: str) -> None:
         help="override a config field (e.g. episodes=200) or an env setting (env.num_agents=3)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from pdgn_jax.distributed import add_arguments as add_scale_out_arguments
+    from pdgn_jax.driver.distributed import add_arguments as add_scale_out_arguments
 
     add_scale_out_arguments(parser)
 

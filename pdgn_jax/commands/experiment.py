@@ -55,9 +55,9 @@ def table_algorithms(env: str) -> tuple[str, ...]:
 def run(args) -> int:
     from pdgn_jax.commands import report
     from pdgn_jax.config import parse_sets, resolve, same_run
-    from pdgn_jax.distributed import barrier, initialize, primary
-    from pdgn_jax.rundir import hold
-    from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
+    from pdgn_jax.driver.distributed import barrier, initialize, primary
+    from pdgn_jax.driver.rundir import hold
+    from pdgn_jax.driver.runner import load_run_config, prepare_run_dir, run_training
 
     initialize(args)  # a multi-process run: before anything touches a device
     seeds = seed_list(args)
@@ -127,7 +127,7 @@ def run(args) -> int:
 
 def _summary(run_dir: Path) -> dict:
     """The run's summary; a missing or torn one ({}) means "not finished": resume it."""
-    from pdgn_jax.report_runs import UnreadableSummary, read_summary
+    from pdgn_jax.report.runs import UnreadableSummary, read_summary
 
     try:
         return read_summary(run_dir)

@@ -2,7 +2,8 @@
 
 The episode is the trainer's evaluation episode (greedy kind, mean parameters, no ε; the same
 key splitting as `Trainer.rollout`), of one seed's restored agent, from the key
-`PRNGKey(--episode-seed)`; it is recorded in one compiled scan (`pdgn_jax.rollout`), then drawn by
+`PRNGKey(--episode-seed)`; it is recorded in one compiled scan (`pdgn_jax.driver.rollout`), then
+drawn by
 `envs_jax.render`.
 A fixed controller (os-scripted) has no parameters to restore: its controller runs as in the run.
 """
@@ -40,7 +41,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from envs_jax import render
-    from pdgn_jax.runner import load_run_config
+    from pdgn_jax.driver.runner import load_run_config
 
     config, seeds = load_run_config(args.run_dir)
     seed = seeds[0] if args.seed is None else args.seed
@@ -115,8 +116,8 @@ def record(run_dir: Path, config, seeds: list[int], seed: int, episode_seed: int
     """The `render.Episode` of seed `seed`'s greedy evaluation episode from `episode_seed`."""
     import jax
 
-    from pdgn_jax.rollout import record_rollout, restore_agent
-    from pdgn_jax.trainer import Trainer
+    from pdgn_jax.driver.rollout import record_rollout, restore_agent
+    from pdgn_jax.learner.trainer import Trainer
 
     trainer = Trainer(config)
     agent, ckpt_episode = restore_agent(Path(run_dir), trainer, seeds, seed)

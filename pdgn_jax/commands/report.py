@@ -1,6 +1,7 @@
 """`pdgn report DIR`: the statistical report of every run below DIR, as a reviewer reads it.
 
-pdgn_jax.report computes (a JSON-ready dict); this module renders it: report.md (warnings first,
+pdgn_jax.report.experiment computes (a JSON-ready dict); this module renders it: report.md
+(warnings first,
 the paper-style table, Kruskal–Wallis, post-hoc matrices, IQM + bootstrap CIs, the figure, the run
 list), report.json, table.csv and figures/learning_curves.{png,svg}.
 """
@@ -49,7 +50,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     if (Path(args.dir) / "sweep.json").is_file():  # a sweep ranks points, not algorithms
-        from pdgn_jax.report_sweep import make_sweep_report
+        from pdgn_jax.report.sweep import make_sweep_report
 
         return make_sweep_report(args.dir, out=args.out, final_window=args.final_window)
     return make_report(
@@ -65,8 +66,8 @@ def run(args) -> int:
 
 def make_report(directory, out=None, algos=None, **options) -> int:
     """Build the report of the runs below `directory`, write it, print the KW sentence."""
-    from pdgn_jax import report as rep
     from pdgn_jax.errors import UserError
+    from pdgn_jax.report import experiment as rep
 
     try:
         report, curves = rep.build_report(directory, algos=algos, **options)
@@ -81,8 +82,8 @@ def make_report(directory, out=None, algos=None, **options) -> int:
 
 
 def write_outputs(report: dict, curves: list, out: Path) -> list[Path]:
-    from pdgn_jax import plots
-    from pdgn_jax.report import STAT_ROWS
+    from pdgn_jax.report import plots
+    from pdgn_jax.report.experiment import STAT_ROWS
 
     (out / "figures").mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
@@ -188,7 +189,7 @@ def _matrix(names, cell) -> list[str]:
 
 
 def markdown(report: dict) -> str:
-    from pdgn_jax.report import STAT_ROWS
+    from pdgn_jax.report.experiment import STAT_ROWS
 
     values = report["table"]["values"]
     names = list(values)
@@ -259,7 +260,7 @@ def markdown(report: dict) -> str:
 
 
 def _paper_section(report: dict, names: list[str]) -> list[str]:
-    from pdgn_jax.report import STAT_ROWS
+    from pdgn_jax.report.experiment import STAT_ROWS
 
     paper, ours = report["paper"], report["table"]["values"]
     both = [n for n in names if n in paper["results"]]

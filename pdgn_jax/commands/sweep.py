@@ -1,5 +1,6 @@
 """`pdgn sweep`: a grid or random search over settings, points × seeds in as few programs as the
-settings allow (pdgn_jax/sweep.py), then the sweep report. Rerunning the same command resumes."""
+settings allow (pdgn_jax/driver/sweep.py), then the sweep report. Rerunning the same command
+resumes."""
 
 from __future__ import annotations
 
@@ -38,10 +39,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pdgn_jax import sweep
     from pdgn_jax.config import parse_sets
-    from pdgn_jax.distributed import initialize, primary
-    from pdgn_jax.report_sweep import make_sweep_report
+    from pdgn_jax.driver import sweep
+    from pdgn_jax.driver.distributed import initialize, primary
+    from pdgn_jax.report.sweep import make_sweep_report
 
     initialize(args)  # a multi-process run: before anything touches a device
     seeds = seed_list(args)

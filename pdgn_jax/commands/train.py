@@ -37,9 +37,9 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pdgn_jax.config import parse_sets, resolve
-    from pdgn_jax.distributed import initialize, primary
-    from pdgn_jax.rundir import hold
-    from pdgn_jax.runner import load_run_config, prepare_run_dir, run_training
+    from pdgn_jax.driver.distributed import initialize, primary
+    from pdgn_jax.driver.rundir import hold
+    from pdgn_jax.driver.runner import load_run_config, prepare_run_dir, run_training
 
     initialize(args)  # a multi-process run: before anything touches a device
     if args.resume is not None:

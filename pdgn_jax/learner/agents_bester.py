@@ -23,12 +23,12 @@ from flax import struct
 
 from envs_jax import HybridAction
 from envs_jax.core import ConfigError
-from pdgn_jax.agents import _explore, _losses
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.losses import actor_objective, critic_loss, td_target
-from pdgn_jax.networks import MLP, Critic
-from pdgn_jax.replay import Transition
-from pdgn_jax.schedules import optimizer, soft_update, step_sizes
+from pdgn_jax.learner.exploration import epsilon_greedy
+from pdgn_jax.learner.losses import actor_objective, critic_loss, loss_row, td_target
+from pdgn_jax.learner.networks import MLP, Critic
+from pdgn_jax.learner.replay import Transition
+from pdgn_jax.learner.schedules import optimizer, soft_update, step_sizes
 
 # torch.nn.init.kaiming_normal_(nonlinearity="relu"): N(0, 2/fan_in), not truncated (flax's
 # he_normal truncates at 2σ)
@@ -141,7 +141,7 @@ class BesterAgent:
         x = self.parameters(state.actor, obs)
         kind = jnp.argmax(self.q_values(state.critic, obs, x), axis=-1).astype(jnp.int32)
         if not greedy:
-            kind, x_random = _explore(key, epsilon, kind, x, self.num_kinds, -1.0, 1.0)
+            kind, x_random = epsilon_greedy(key, epsilon, kind, x, self.num_kinds, -1.0, 1.0)
             if self.config.ou_noise:
                 x = x + state.noise * self.own[kind].astype(x.dtype)
             else:
@@ -201,4 +201,4 @@ class BesterAgent:
             actor_target=soft_update(state.actor_target, state.actor, c.tau_actor),
             steps=state.steps + 1,
         )
-        return state, _losses(critic=loss, actor=objective)
+        return state, loss_row(critic=loss, actor=objective)

@@ -3,7 +3,7 @@
 Reads only the plain files of docs/run-format.md (numpy/scipy/matplotlib; never jax), so a report
 is regenerated in about a second on any machine. `build_report` returns the report as a JSON-ready
 dict plus the learning curves; `pdgn_jax.commands.report` renders and writes them. Loading the
-runs, checking they are comparable and choosing what is left out is `pdgn_jax.report_runs`.
+runs, checking they are comparable and choosing what is left out is `pdgn_jax.report.runs`.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pdgn_jax import plots, stats
-from pdgn_jax.report_runs import (  # noqa: F401  (re-exported: the report's public names)
+from pdgn_jax.report import plots, stats
+from pdgn_jax.report.runs import (  # noqa: F401  (re-exported: the report's public names)
     ALGO_ORDER,
     DISPLAY_NAMES,
     Algo,

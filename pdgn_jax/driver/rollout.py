@@ -16,7 +16,7 @@ from pdgn_jax.errors import UserError
 def restore_agent(run_dir: Path, trainer, seeds: list[int], seed: int):
     """(agent state of `seed`, checkpoint episode) from the run's latest checkpoint, reading only
     the agents (not the replay buffers)."""
-    from pdgn_jax.checkpoint import Checkpoints
+    from pdgn_jax.driver.checkpoint import Checkpoints
 
     if not (run_dir / "checkpoints").is_dir():
         raise UserError(f"{run_dir} has no checkpoints (train it first, or wait for one)")

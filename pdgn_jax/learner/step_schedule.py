@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs_jax.core import float_dtype
-from pdgn_jax.replay import ReplayBuffer, Transition, add, sample
+from pdgn_jax.learner.replay import ReplayBuffer, Transition, add, sample
 
 LOSS_KEYS = ("critic_loss", "actor_loss", "trr_loss")
 

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pdgn_jax import plots_sweep, stats
-from pdgn_jax.plots_sweep import as_given, is_number, value_key
-from pdgn_jax.report import _clean, experiment_metric
-from pdgn_jax.report_runs import ReportError, incomplete_reasons, load_run
+from pdgn_jax.report import plots_sweep, stats
+from pdgn_jax.report.experiment import _clean, experiment_metric
+from pdgn_jax.report.plots_sweep import as_given, is_number, value_key
+from pdgn_jax.report.runs import ReportError, incomplete_reasons, load_run
 
 SWEEP_FILE = "sweep.json"
 TOP = 3  # the best points marked in the table and the figure

@@ -26,7 +26,7 @@ import numpy as np
 from envs_jax.core import ConfigError
 from pdgn_jax.config import TrainConfig, parse_value, resolve, same_run
 from pdgn_jax.errors import UserError
-from pdgn_jax.hparams import structure, traced_names
+from pdgn_jax.learner.hparams import structure, traced_names
 
 SWEEP_FILE = "sweep.json"
 PROGRAMS = ".programs"
@@ -193,8 +193,8 @@ def run_sweep(sweep: Sweep, out: Path, progress: bool = True, log=print, devices
     """Train every program not yet done into `out`, splitting each into its points' run
     directories -> "finished" or "interrupted". Rerunning resumes where it stopped. `devices`:
     `--devices N|all` (devices.py)."""
-    from pdgn_jax.distributed import barrier
-    from pdgn_jax.rundir import hold, write_atomic
+    from pdgn_jax.driver.distributed import barrier
+    from pdgn_jax.driver.rundir import hold, write_atomic
 
     out = Path(out)
     with hold(out):
@@ -237,7 +237,7 @@ def _check_or_write(sweep: Sweep, out: Path, write_atomic) -> None:
 def _point_done(point: Path) -> bool:
     """Finished, or failed on non-finite values (it would fail the same way); a missing or torn
     summary means "not done": the program trains (or splits) again."""
-    from pdgn_jax.report_runs import UnreadableSummary, read_summary
+    from pdgn_jax.report.runs import UnreadableSummary, read_summary
 
     try:
         summary = read_summary(point)
@@ -254,8 +254,8 @@ def _lanes(sweep: Sweep, program: Program) -> tuple[list[int], list[TrainConfig]
 
 
 def _train_program(sweep: Sweep, program: Program, out: Path, progress, log, resume, devices):
-    from pdgn_jax.rundir import hold, load_run_config, prepare_run_dir
-    from pdgn_jax.runner import run_training
+    from pdgn_jax.driver.rundir import hold, load_run_config, prepare_run_dir
+    from pdgn_jax.driver.runner import run_training
 
     directory = out / program.dir
     config = sweep.points[program.points[0]].config
@@ -293,10 +293,10 @@ def _train_program(sweep: Sweep, program: Program, out: Path, progress, log, res
 def _split_program(sweep: Sweep, program: Program, out: Path, log) -> None:
     """The finished program's lanes -> one usual run directory per point; then the program's
     checkpoints (the same arrays as the points') are removed."""
-    from pdgn_jax.checkpoint import Checkpoints
-    from pdgn_jax.rundir import hold, read_rows
-    from pdgn_jax.runner import read_lane_failures
-    from pdgn_jax.trainer import Trainer
+    from pdgn_jax.driver.checkpoint import Checkpoints
+    from pdgn_jax.driver.rundir import hold, read_rows
+    from pdgn_jax.driver.runner import read_lane_failures
+    from pdgn_jax.learner.trainer import Trainer
 
     directory = out / program.dir
     seeds = sweep.header["seeds"]
@@ -320,8 +320,8 @@ def _split_program(sweep: Sweep, program: Program, out: Path, log) -> None:
 
 
 def _write_point(point_path, point, seeds, lanes, state, rows, timing, failures) -> None:
-    from pdgn_jax.checkpoint import Checkpoints
-    from pdgn_jax.rundir import hold, prepare_run_dir, summarise, write_atomic
+    from pdgn_jax.driver.checkpoint import Checkpoints
+    from pdgn_jax.driver.rundir import hold, prepare_run_dir, summarise, write_atomic
 
     if point_path.exists():
         shutil.rmtree(point_path)  # a split cut short: its files are rewritten whole

@@ -92,7 +92,7 @@ class WandbLog:
             run.define_metric("*", step_metric="episode")
             ids[str(seed)] = run.id
             self.runs[seed] = run
-        from pdgn_jax.rundir import write_atomic
+        from pdgn_jax.driver.rundir import write_atomic
 
         write_atomic(ids_path, json.dumps(ids, indent=2) + "\n")
 

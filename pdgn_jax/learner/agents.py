@@ -6,6 +6,9 @@
 - `ScriptedAgent`: the classical Olfati–Saber controller of the engagement env (no learning).
 - `agents_bester.BesterAgent`: Bester et al. 2019's P-DQN and MP-DQN (their recipe, not ours).
 
+registry.py maps every algorithm name to its class; the agents share parts (exploration.py,
+losses.py, networks.py, schedules.py), never import each other.
+
 Every agent has init(key) -> state, act(state, obs, neighbors, mask, env_state, key, epsilon,
 greedy) -> (HybridAction, action id i32[N]) and update(state, batch, key) -> (state, losses),
 with the same three loss keys (NaN where an algorithm has no such loss). An agent whose
@@ -23,37 +26,20 @@ import optax
 from flax import struct
 
 from envs_jax import HybridAction
-from pdgn_jax.config import BESTER_ALGOS, TrainConfig
-from pdgn_jax.hparams import switched_on
-from pdgn_jax.losses import actor_objective, critic_loss, td_target, trr_loss
-from pdgn_jax.networks import Actor, Critic, QNetwork, neighbourhood, policy
-from pdgn_jax.replay import Transition
-from pdgn_jax.schedules import optimizer, soft_update, step_sizes
-
-NO_LOSS = float("nan")
-
-
-def _losses(critic=NO_LOSS, actor=NO_LOSS, trr=NO_LOSS):
-    return {
-        "critic_loss": jnp.asarray(critic, jnp.float32),
-        "actor_loss": jnp.asarray(actor, jnp.float32),
-        "trr_loss": jnp.asarray(trr, jnp.float32),
-    }
-
-
-def _explore(key, epsilon, greedy_kind, greedy_x, num_kinds, low, high):
-    """ε-greedy per agent: on an ε event the kind is uniform and every parameter uniform in
-    range (SPEC §4)."""
-    k_event, k_kind, k_param = jax.random.split(key, 3)
-    n = greedy_kind.shape[0]
-    event = jax.random.uniform(k_event, (n,)) < epsilon
-    kind = jnp.where(event, jax.random.randint(k_kind, (n,), 0, num_kinds, jnp.int32), greedy_kind)
-    x = jnp.where(
-        event[:, None],
-        jax.random.uniform(k_param, greedy_x.shape, greedy_x.dtype, low, high),
-        greedy_x,
-    )
-    return kind, x
+from pdgn_jax.config import TrainConfig
+from pdgn_jax.learner.exploration import epsilon_greedy
+from pdgn_jax.learner.hparams import switched_on
+from pdgn_jax.learner.losses import (
+    NO_LOSS,
+    actor_objective,
+    critic_loss,
+    loss_row,
+    td_target,
+    trr_loss,
+)
+from pdgn_jax.learner.networks import Actor, Critic, QNetwork, neighbourhood, policy
+from pdgn_jax.learner.replay import Transition
+from pdgn_jax.learner.schedules import optimizer, soft_update, step_sizes
 
 
 @struct.dataclass
@@ -146,7 +132,9 @@ class ParamAgent:
         x, _ = self.parameters(state.actor, obs, neighbors, mask, None if greedy else k_sample)
         kind = jnp.argmax(self.q_values(state.critic, obs, x), axis=-1).astype(jnp.int32)
         if not greedy:
-            kind, x = _explore(k_explore, epsilon, kind, x, self.num_kinds, self.low, self.high)
+            kind, x = epsilon_greedy(
+                k_explore, epsilon, kind, x, self.num_kinds, self.low, self.high
+            )
         return HybridAction(kind=kind, param=x), kind
 
     # UPDATE
@@ -213,7 +201,7 @@ class ParamAgent:
             critic_target=soft_update(state.critic_target, state.critic, tau),
             steps=state.steps + 1,
         )
-        return state, _losses(c_loss, a_loss, trr)
+        return state, loss_row(c_loss, a_loss, trr)
 
 
 @struct.dataclass
@@ -309,7 +297,7 @@ class DQNAgent:
             opt=opt,
             steps=state.steps + 1,
         )
-        return state, _losses(critic=loss)
+        return state, loss_row(critic=loss)
 
 
 @struct.dataclass
@@ -339,7 +327,7 @@ class ScriptedAgent:
         return action, action.kind
 
     def update(self, state, batch, key):
-        return state, _losses()
+        return state, loss_row()
 
 
 class RandomAgent:
@@ -357,12 +345,4 @@ class RandomAgent:
         return action, action.kind
 
     def update(self, state, batch, key):
-        return state, _losses()
-
-
-def make_agent(config: TrainConfig, env):
-    from pdgn_jax.agents_bester import BesterAgent  # it builds on this module's parts
-
-    agents = {"dqn": DQNAgent, "os-scripted": ScriptedAgent, "random": RandomAgent}
-    agents.update(dict.fromkeys(BESTER_ALGOS, BesterAgent))
-    return agents.get(config.algo, ParamAgent)(config, env)
+        return state, loss_row()

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import optax
 
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.hparams import switched_on
+from pdgn_jax.learner.hparams import switched_on
 
 
 def epsilon(config: TrainConfig, episode: jax.Array) -> jax.Array:

@@ -25,24 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-DISPLAY_NAMES = {
-    "pdgn": "P-DGN",
-    "pdgn-r": "P-DGN-R",
-    "pdqn": "P-DQN",
-    "dqn": "DQN",
-    "os-scripted": "OS-scripted",
-    "random": "Random",
-    # last, so the colours and columns of the algorithms above stay as they were
-    "bester-pdqn": "P-DQN (Bester)",
-    "bester-mpdqn": "MP-DQN (Bester)",
-    # cycraig/MP-DQN's own PyTorch code, run by benchmarks/pamdp_original.py into run directories
-    # of this format (docs/pamdp-original.md): reported like any algorithm, never trained here
-    "original-mpdqn": "MP-DQN (original code)",
-    # ablations of the original's loop (benchmarks/pamdp_original.py --act-after-update, ...)
-    "original-mpdqn-act-after": "MP-DQN (original, acting after the update)",
-    "original-mpdqn-tl-boot": "MP-DQN (original, time limit bootstraps)",
-}
-ALGO_ORDER = list(DISPLAY_NAMES)  # the paper's column order; unknown algorithms follow, sorted
+from pdgn_jax.algorithms import ALGORITHMS
+
+# the report's names, in the paper's column order (pdgn_jax/algorithms.py); unknown algorithms
+# follow, sorted
+DISPLAY_NAMES = {name: a.display for name, a in ALGORITHMS.items()}
+ALGO_ORDER = list(DISPLAY_NAMES)
 # keys that legitimately differ between two runs of one algorithm that are merged
 RUN_SPECIFIC_KEYS = ("seeds", "out", "resume")
 
@@ -152,7 +140,7 @@ def _read_rows(path: Path) -> tuple[dict, list[str], str | None]:
     # imported here: rundir imports jax (via pdgn_jax.config), which the report must not import
     # just to be loaded (test_report_does_not_import_jax)
     from pdgn_jax.errors import UserError
-    from pdgn_jax.rundir import read_jsonl
+    from pdgn_jax.report.files import read_jsonl
 
     try:
         lines, torn = read_jsonl(path / "metrics.jsonl")

@@ -5,6 +5,19 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+# an update without such a loss (DQN has no actor; P-DQN and P-DGN-R no TRR term): NaN, which
+# the runner writes as null
+NO_LOSS = float("nan")
+
+
+def loss_row(critic=NO_LOSS, actor=NO_LOSS, trr=NO_LOSS) -> dict:
+    """The losses one update reports, under the same three keys for every agent (f32)."""
+    return {
+        "critic_loss": jnp.asarray(critic, jnp.float32),
+        "actor_loss": jnp.asarray(actor, jnp.float32),
+        "trr_loss": jnp.asarray(trr, jnp.float32),
+    }
+
 
 def td_target(
     reward: jax.Array, terminal: jax.Array, next_q_max: jax.Array, gamma: float

@@ -30,13 +30,13 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs_jax.core import float_dtype
-from pdgn_jax.agents import make_agent
 from pdgn_jax.config import TrainConfig, make_env
-from pdgn_jax.hparams import bind, lane_values, switched_on, traced_names
-from pdgn_jax.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
-from pdgn_jax.schedules import epsilon as epsilon_schedule
-from pdgn_jax.step_chunk import LockStep
-from pdgn_jax.step_schedule import LOSS_KEYS, episode_losses, run_episode
+from pdgn_jax.learner.hparams import bind, lane_values, switched_on, traced_names
+from pdgn_jax.learner.registry import make_agent
+from pdgn_jax.learner.replay import ReplayBuffer, Transition, add, buffer_bytes, init_buffer, sample
+from pdgn_jax.learner.schedules import epsilon as epsilon_schedule
+from pdgn_jax.learner.step_chunk import LockStep
+from pdgn_jax.learner.step_schedule import LOSS_KEYS, episode_losses, run_episode
 
 # The per-episode rows of metrics.jsonl (docs/run-format.md). A chunk's metrics also hold
 # "gradient_steps" (f32: this episode's updates), which the runner reads but does not write.

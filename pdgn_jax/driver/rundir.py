@@ -15,8 +15,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.distributed import primary
+from pdgn_jax.driver.distributed import primary
 from pdgn_jax.errors import UserError
+from pdgn_jax.report.files import read_jsonl, read_rows  # noqa: F401  (the run directory's readers)
 
 LOCK_NAME = "pdgn.lock"
 TMP_MARK = ".tmp-"  # write_atomic's sibling of FILE: .FILE.tmp-<pid>
@@ -117,34 +118,6 @@ class AppendLog:
             os.close(self.fd)
 
 
-def read_jsonl(path: Path) -> tuple[list[dict], bool]:
-    """(rows, torn): the rows of a JSON-lines file and whether a torn last line was dropped.
-
-    A kill during an append can leave the last line cut short (no newline, or not JSON); that row
-    lies past the last checkpoint and is recomputed on resume. A bad line before the last one
-    cannot come from a kill: it is corruption, reported as a one-line error."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        return [], False
-    lines = data.split(b"\n")
-    # a file of whole lines ends in "\n", so its split ends in b""; anything else is a torn line
-    torn = lines.pop() != b""
-    rows = []
-    for number, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            rows.append(json.loads(line))
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise UserError(
-                f"{path} line {number} is not valid JSON: the file is corrupt (a kill can only "
-                "tear its last line)"
-            ) from None
-    return rows, torn
-
-
 def disk_error(e: OSError, what: str) -> UserError:
     """A failed write as one line: which file, why, and what was kept."""
     reason = "the disk is full" if e.errno in (errno.ENOSPC, errno.EDQUOT) else e.strerror
@@ -206,11 +179,6 @@ def hold(run_dir: Path, log=print):
         with contextlib.suppress(OSError):
             os.ftruncate(fd, 0)
         os.close(fd)
-
-
-def read_rows(path: Path) -> list[dict]:
-    """The rows of a JSON-lines file; a torn last line (a kill during a write) is dropped."""
-    return read_jsonl(path)[0]
 
 
 def summarise(

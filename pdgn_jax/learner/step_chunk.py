@@ -33,8 +33,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from pdgn_jax.schedules import epsilon as epsilon_schedule
-from pdgn_jax.step_schedule import (
+from pdgn_jax.learner.schedules import epsilon as epsilon_schedule
+from pdgn_jax.learner.step_schedule import (
     LOSS_KEYS,
     LoopState,
     begin,

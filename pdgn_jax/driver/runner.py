@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pdgn_jax.checkpoint import Checkpoints
 from pdgn_jax.config import TrainConfig
-from pdgn_jax.devices import Layout, placement, x64_warning
-from pdgn_jax.distributed import barrier, primary
-from pdgn_jax.errors import Aborted, TrainingFailed, UserError
-from pdgn_jax.progress import Eta, format_eta, progress_bar
-from pdgn_jax.rundir import (
+from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.devices import Layout, placement, x64_warning
+from pdgn_jax.driver.distributed import barrier, primary
+from pdgn_jax.driver.progress import Eta, format_eta, progress_bar
+from pdgn_jax.driver.rundir import (
     AppendLog,
     disk_error,
     hold,
@@ -37,7 +36,8 @@ from pdgn_jax.rundir import (
     summarise,
     write_atomic,
 )
-from pdgn_jax.trainer import METRIC_KEYS, Trainer
+from pdgn_jax.errors import Aborted, TrainingFailed, UserError
+from pdgn_jax.learner.trainer import METRIC_KEYS, Trainer
 
 # the run directory's files are rundir's; these names are imported from here by commands
 __all__ = ["load_run_config", "prepare_run_dir", "read_rows", "run_training", "summarise"]
@@ -333,7 +333,7 @@ def _open_and_train(run: _Run, resume, progress, log, files) -> tuple[str, str, 
     run.bar = progress_bar(config.episodes, start, f"{config.env}/{config.algo}", progress)
     _closing(files, run.bar.close)
     if run.log_to and primary():
-        from pdgn_jax.loggers import open_loggers
+        from pdgn_jax.driver.loggers import open_loggers
 
         run.loggers = open_loggers(run.log_to, run_dir, run.seeds, config, start, METRIC_KEYS)
         for logger in run.loggers:

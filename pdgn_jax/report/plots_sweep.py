@@ -1,8 +1,8 @@
 """The sweep report's one figure: a heat map for a two-setting grid, else one panel per setting.
 
 Draws from report_sweep's JSON-ready report (its points and its `figure` entry), so the figure
-shows exactly the numbers of the table. As pdgn_jax/plots.py: matplotlib's object API only (Agg,
-no pyplot, no global state).
+shows exactly the numbers of the table. As pdgn_jax/report/plots.py: matplotlib's object API only
+(Agg, no pyplot, no global state).
 """
 
 from __future__ import annotations
