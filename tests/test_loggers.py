@@ -96,11 +96,16 @@ def test_tensorboard_and_wandb_get_every_row_of_every_seed(tmp_path, monkeypatch
         assert got == want
 
 
-def test_a_resumed_run_logs_each_episode_once(tmp_path):
+def test_a_resumed_run_logs_each_episode_once(tmp_path, monkeypatch):
     """Cut after its first chunk (checkpoint at episode 3), with stray TensorBoard events at
     episodes 3-4 (what a kill after logging, before the checkpoint, leaves), then resumed: each
-    stream holds episodes 0-5 once, with metrics.jsonl's values."""
-    from tensorboardX import SummaryWriter
+    stream holds episodes 0-5 once, with metrics.jsonl's values. Every event file opens in the
+    same second (tensorboardX names a file by it), as a quick resume's do."""
+    from types import SimpleNamespace
+
+    from tensorboardX import SummaryWriter, event_file_writer
+
+    monkeypatch.setattr(event_file_writer, "time", SimpleNamespace(time=lambda: 1766000000.5))
 
     config = resolve("spread", "pdgn", "smoke")
     out = tmp_path / "run"

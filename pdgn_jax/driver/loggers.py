@@ -42,12 +42,15 @@ class TensorBoardLog:
     def __init__(self, run_dir: Path, seeds, config, start: int, keys):
         tensorboardx = _import("tensorboard")
         self.keys = keys
-        # purge_step: events of a resumed run's earlier life at or past `start` are dropped
+        # purge_step: events of a resumed run's earlier life at or past `start` are dropped.
+        # The event file is named by the second it opens in: the suffix keeps a life that starts
+        # in the same second as an earlier one from overwriting its file, and sorts after it.
         self.writers = {
             seed: tensorboardx.SummaryWriter(
                 logdir=str(Path(run_dir) / "tensorboard" / f"seed-{seed}"),
                 purge_step=start if start > 0 else None,
                 flush_secs=30,
+                filename_suffix=f".episode-{start:09d}",
             )
             for seed in seeds
         }
