@@ -18,7 +18,6 @@ import argparse
 import dataclasses
 import os
 import platform
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,6 +25,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from gendoc import command_line, write_generated
 
 BATCHES = (1, 64, 256)
 SCALING_N = (60, 250, 1000)
@@ -228,12 +228,8 @@ def main(argv=None) -> str:
     )
     report = "\n".join(out)
     if args.out:
-        command = "python benchmarks/bench_engagement.py " + " ".join(argv or sys.argv[1:])
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(
-            f"# Engagement env throughput\n\nProduced by `{command.strip()}` "
-            f"({time.strftime('%Y-%m-%d')}).\n\n{report}\n"
-        )
+        command = command_line(__file__, argv)
+        write_generated(args.out, "bench_engagement", report, command, "Engagement env throughput")
     return report
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from gendoc import write_generated
 
 ROOT = Path(__file__).resolve().parent.parent
 PEER_SCRIPT = ROOT / "benchmarks" / "peers" / "jaxmarl_spread.py"
@@ -400,17 +401,8 @@ def target_lines(ours, jaxmarl, mpe2, scaling: dict[int, Timing]) -> str:
     return "\n".join(lines)
 
 
-NOTES_MARKER = "<!-- notes: kept when the report above is regenerated -->"
-
-
 def write_report(path: Path, report: str, command: str) -> None:
-    """Write the report as markdown; hand-written notes after NOTES_MARKER survive."""
-    notes = ""
-    if path.exists() and NOTES_MARKER in (old := path.read_text()):
-        notes = "\n" + NOTES_MARKER + old.split(NOTES_MARKER, 1)[1]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = f"# Environment throughput\n\nProduced by `{command}`.\n\n{report}\n{notes}"
-    path.write_text(text)
+    write_generated(path, "bench_env", report, command, "Environment throughput")
 
 
 if __name__ == "__main__":

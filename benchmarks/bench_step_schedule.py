@@ -28,6 +28,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from gendoc import write_generated
 
 from pdgn_jax.config import resolve
 from pdgn_jax.learner.trainer import Trainer
@@ -42,8 +43,6 @@ ORIG = {
     "GYM_PLATFORM_REPO": os.environ.get("GYM_PLATFORM_REPO", "/work/orig/gym-platform"),
     "GYM_GOAL_REPO": os.environ.get("GYM_GOAL_REPO", "/work/orig/gym-goal"),
 }
-BEGIN = "<!-- bench_step_schedule output: begin -->"
-END = "<!-- bench_step_schedule output: end -->"
 PROGRAMS = (
     ("1 seed", 1, "map"),
     ("10 seeds, map", SEEDS, "map"),
@@ -263,14 +262,7 @@ def episode_schedule(rounds: int) -> list[str]:
 
 
 def write_doc(path: Path, text: str, command: str) -> None:
-    """Replace this section's own block of `path` (the rest is kept), or append it."""
-    block = f"{BEGIN}\n\n```\n{command}\n```\n{text}\n\n{END}"
-    old = path.read_text() if path.exists() else ""
-    if BEGIN in old:
-        head, rest = old.split(BEGIN, 1)
-        path.write_text(head + block + rest.split(END, 1)[1])
-    else:
-        path.write_text(old.rstrip("\n") + "\n\n" + block + "\n")
+    write_generated(path, "bench_step_schedule", text, command, "The step schedule's benchmark")
 
 
 def main() -> None:

@@ -32,19 +32,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
-import platform
-import subprocess
-import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import bench_scaling  # benchmarks/, beside this script: section 6 (devices)
 import jax
 import jax.numpy as jnp
 import numpy as np
+from bench_flops import SEEDS, analytic_flops, cost_flops, roofline
+from bench_timing import Timing, compile_timed, fmt_time, header, run_once
+from bench_torch import pick, torch_available, torch_check, torch_round
+from gendoc import write_generated
 from jax import lax
 
 import pdgn_jax  # noqa: F401  (first: sets XLA_FLAGS before JAX starts its CPU backend)
@@ -54,8 +52,6 @@ from pdgn_jax.learner.replay import add, sample
 from pdgn_jax.learner.trainer import RunnerState, Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
-TORCH_SCRIPT = ROOT / "benchmarks" / "torch_update.py"
-SEEDS = 5
 YNN_DEFAULT = {  # this jaxlib's default YNNPACK fusions (dots, reductions), for the side-by-side
     "xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_INDIVIDUAL_DOT,"
     "LIBRARY_FUSION_TYPE_REDUCE"
@@ -63,39 +59,6 @@ YNN_DEFAULT = {  # this jaxlib's default YNNPACK fusions (dots, reductions), for
 # the sweep's points: one traced setting, so all P points train as lanes of one program
 SWEEP = ("lr_critic", (1e-2, 3e-3, 1e-3, 3e-4))
 TARGETS = {"roofline": 0.60, "torch": 2.0, "seeds": 1.0, "sweep": 0.9}
-BEGIN, END = "<!-- bench_train output: begin -->", "<!-- bench_train output: end -->"
-
-
-# TIMING
-@dataclasses.dataclass
-class Timing:
-    walls: list[float]
-    cpus: list[float]
-    compile_s: float = float("nan")
-
-    @property
-    def wall(self) -> float:
-        return float(np.median(self.walls))
-
-    @property
-    def best(self) -> float:
-        return float(min(self.walls))
-
-    @property
-    def cores(self) -> float:
-        return float(np.median(self.cpus) / np.median(self.walls))
-
-
-def run_once(fn: Callable, *args) -> tuple[float, float, object]:
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = jax.block_until_ready(fn(*args))
-    return time.perf_counter() - t0, time.process_time() - c0, out
-
-
-def compile_timed(jitted, *args, options=None):
-    t0 = time.perf_counter()
-    compiled = jitted.lower(*args).compile(compiler_options=options)
-    return compiled, time.perf_counter() - t0
 
 
 # SETUP
@@ -120,141 +83,12 @@ def filled_state(
     return state.replace(seeds=seeds_state, episode=jnp.asarray(trainer.config.warmup_episodes))
 
 
-def pick(tree, i):
-    return jax.tree.map(lambda x: x[i], tree)
-
-
 def lanes(state: RunnerState, start: int, stop: int) -> RunnerState:
     """Lanes start..stop-1 of `state` (a copy: train_chunk donates what it is given)."""
     return state.replace(
         seeds=jax.tree.map(lambda x: x[start:stop], state.seeds),
         hparams=jax.tree.map(lambda x: x[start:stop], state.hparams),
     )
-
-
-# FLOPS
-def dense_layers(config: TrainConfig, env) -> dict[str, list[tuple[int, int]]]:
-    """(in, out) of every dense layer, by network part."""
-    enc = [env.obs_dim, *config.encoder_hidden, config.encoder_out]
-    e, h = config.encoder_out, config.conv_hidden
-    conv = [(e, h)] * 3 + [(h, e)]  # query, key, value, out
-    pol = [e * (config.n_conv + 1), *config.policy_hidden]
-    crit = [env.obs_dim + env.num_kinds, *config.critic_hidden, env.num_kinds]
-    return {
-        "encoder": list(zip(enc[:-1], enc[1:])),
-        "conv": conv * config.n_conv,
-        "policy": list(zip(pol[:-1], pol[1:])) + [(pol[-1], env.num_kinds)] * 2,
-        "critic": list(zip(crit[:-1], crit[1:])),
-    }
-
-
-def matmul_uses(config: TrainConfig, env) -> list[tuple[str, int, int, int]]:
-    """Every matmul of one update as (form, in, out, count) over M = S·N rows; form is `fwd`
-    (x·W), `dx` (dy·Wᵀ) or `dw` (xᵀ·dy). Passes: TD target (target actor + target critic forward),
-    critic loss (forward + backward, no dx into the data), actor loss (actor forward + backward,
-    no dx into o; critic forward + dx only, its weights frozen), TRR target (encoder + kernels)."""
-    layers = dense_layers(config, env)
-    actor = layers["encoder"] + layers["conv"] + layers["policy"]
-    trunk = layers["encoder"] + layers["conv"]
-    critic = layers["critic"]
-    uses: dict[tuple[str, int, int], int] = {}
-
-    def add(form, shapes, skip_first=False):
-        for i, (a, b) in enumerate(shapes):
-            if not (skip_first and i == 0):
-                uses[(form, a, b)] = uses.get((form, a, b), 0) + 1
-
-    add("fwd", actor + critic)  # TD target on o′
-    add("fwd", critic), add("dw", critic), add("dx", critic, skip_first=True)  # critic loss
-    add("fwd", actor), add("dw", actor), add("dx", actor, skip_first=True)  # actor
-    add("fwd", critic), add("dx", critic)  # frozen critic in the actor loss
-    add("fwd", trunk)  # TRR target G(o′, C_t)
-    return [(f, a, b, n) for (f, a, b), n in uses.items()]
-
-
-def analytic_flops(config: TrainConfig, env) -> float:
-    rows = config.batch_size * env.num_agents
-    dense = sum(2 * rows * a * b * n for _, a, b, n in matmul_uses(config, env))
-    # attention logits and mixing: H·(K+1)·d_k multiply-adds each, per row, per kernel and pass
-    # (forward on o, o′ (target), o′ (TRR); backward ×2 on o)
-    slots = env.num_neighbors + 1
-    attention = 2 * rows * 2 * slots * config.conv_hidden * config.n_conv * 5
-    return float(dense + attention)
-
-
-def cost_flops(compiled) -> float:
-    cost = compiled.cost_analysis()
-    cost = cost[0] if isinstance(cost, list) else cost
-    return float(cost.get("flops", float("nan")))
-
-
-# ROOFLINE
-def matmul_program(form: str, m: int, a: int, b: int, seeds: int | None, iters: int):
-    """`iters` matmuls of one form in a loop, each depending on the last (no hoisting, no
-    allocation between them); returns (compiled fn, args, flops per call)."""
-    lead = () if seeds is None else (seeds,)
-    key = jax.random.PRNGKey(0)
-    x = jax.random.normal(key, (*lead, m, a))
-    w = jax.random.normal(key, (*lead, a, b))
-    dy = jax.random.normal(key, (*lead, m, b))
-    bd = ((0,), (0,)) if seeds else ((), ())
-    o = len(lead)
-    ops = {
-        "fwd": lambda x, w, dy: lax.dot_general(x, w, (((o + 1,), (o,)), bd)),
-        "dx": lambda x, w, dy: lax.dot_general(dy, w, (((o + 1,), (o + 1,)), bd)),
-        "dw": lambda x, w, dy: lax.dot_general(x, dy, (((o,), (o,)), bd)),
-    }
-    op = ops[form]
-
-    def loop(x, w, dy):
-        def body(_, carry):
-            total, x, w = carry
-            out = lax.optimization_barrier(op(x, w, dy))
-            # a carry through the cheapest operand: the matmul cannot be hoisted
-            return (
-                (total + out.ravel()[0], x * 1.0001, w)
-                if form == "dw"
-                else (
-                    total + out.ravel()[0],
-                    x,
-                    w * 1.0001,
-                )
-            )
-
-        return lax.fori_loop(0, iters, body, (jnp.zeros(()), x, w))[0]
-
-    compiled = jax.jit(loop).lower(x, w, dy).compile()
-    return compiled, (x, w, dy), 2.0 * m * a * b * iters * (seeds or 1)
-
-
-def roofline(config, env, rounds: int, quick: bool) -> dict:
-    """GFLOP/s of a large matmul and of the update's matmul mix (1 seed and batched over seeds)."""
-    big_n = 1024 if quick else 2048
-    big = matmul_program("fwd", big_n, big_n, big_n, None, 3)
-    rows = config.batch_size * env.num_agents
-    uses = matmul_uses(config, env)
-    progs = {"big": big}
-    for seeds in (None, SEEDS):
-        for form, a, b, _ in uses:
-            iters = max(2, int(4e9 / (2 * rows * a * b * (seeds or 1))))
-            progs[(seeds, form, a, b)] = matmul_program(form, rows, a, b, seeds, iters)
-    times = {k: [] for k in progs}
-    for _ in range(rounds):
-        for k, (fn, args, _) in progs.items():
-            fn(*args).block_until_ready()
-            times[k].append(run_once(fn, *args)[0])
-    rate = {k: progs[k][2] / float(np.median(times[k])) / 1e9 for k in progs}
-    out = {"big_n": big_n, "big": rate["big"], "shapes": []}
-    for seeds in (None, SEEDS):
-        flops = sum(2.0 * rows * a * b * n * (seeds or 1) for _, a, b, n in uses)
-        secs = sum(
-            2.0 * rows * a * b * n * (seeds or 1) / (rate[(seeds, f, a, b)] * 1e9)
-            for f, a, b, n in uses
-        )
-        out["mix_1" if seeds is None else "mix_5"] = flops / secs / 1e9
-    for form, a, b, n in sorted(uses, key=lambda u: -u[1] * u[2] * u[3]):
-        out["shapes"].append((form, a, b, n, rate[(None, form, a, b)], rate[(SEEDS, form, a, b)]))
-    return out
 
 
 # UPDATE
@@ -339,93 +173,6 @@ def run_chunk(compiled, state: RunnerState, episode):
     state = state.replace(episode=jnp.asarray(episode, jnp.int32))  # no eval inside the chunk
     wall, cpu, (state, _) = run_once(compiled, state)
     return state, wall, cpu
-
-
-# TORCH
-def torch_available() -> bool:
-    try:
-        import importlib.util
-
-        return importlib.util.find_spec("torch") is not None
-    except ValueError:
-        return False
-
-
-def torch_check(trainer: Trainer, state: RunnerState, tmp: Path) -> dict | None:
-    """One deterministic update (policy mean, fresh optimisers) in JAX and in torch_update.py from
-    the same parameters and batch -> max relative differences of losses and updated kernels."""
-    config = dataclasses.replace(trainer.config, actor_loss_sample=False)
-    agent = Trainer(config, trainer.env).agent
-    seed = pick(state.seeds, 0)
-    agent_state = agent.init(jax.random.PRNGKey(1))
-    batch = sample(seed.buffer, jax.random.PRNGKey(2), config.batch_size)
-    arrays = {f"batch/{k}": np.asarray(v) for k, v in vars(batch).items()}
-    for net in ("actor", "critic", "actor_target", "critic_target"):
-        for path, leaf in jax.tree_util.tree_flatten_with_path(getattr(agent_state, net))[0]:
-            names = [p.key for p in path][1:]  # drop "params"
-            arrays["/".join([net, *names])] = np.asarray(leaf)
-    file = tmp / "torch_check.npz"
-    np.savez(file, **arrays)
-    new_state, losses = jax.jit(agent.update)(agent_state, batch, jax.random.PRNGKey(3))
-    cmd = [sys.executable, str(TORCH_SCRIPT), "--check", str(file)]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    file.unlink()
-    if out.returncode != 0:
-        print(out.stderr[-2000:], file=sys.stderr)
-        return None
-    ref = json.loads(out.stdout.strip().splitlines()[-1])
-    loss_diff = max(
-        abs(ref["losses"][k] - float(losses[k])) / max(abs(float(losses[k])), 1e-12)
-        for k in ref["losses"]
-    )
-    kernel_diff = 0.0
-    for name, value in ref["kernels"].items():
-        net, *path = name.split("/")
-        ours = getattr(new_state, net)["params"]
-        for p in path:
-            ours = ours[p]
-        ours, theirs = np.asarray(ours), np.asarray(value, np.float32)
-        kernel_diff = max(kernel_diff, float(np.max(np.abs(ours - theirs)) / np.max(np.abs(ours))))
-    return {"losses": loss_diff, "kernels": kernel_diff, "values": ref["losses"]}
-
-
-def torch_round(steps: int) -> dict | None:
-    cmd = [
-        sys.executable,
-        str(TORCH_SCRIPT),
-        "--steps",
-        str(steps),
-        "--threads",
-        str(os.cpu_count()),
-    ]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    if out.returncode != 0:
-        print(out.stderr[-2000:], file=sys.stderr)
-        return None
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
-# REPORT
-def header() -> list[str]:
-    cpu = platform.processor() or "?"
-    if Path("/proc/cpuinfo").exists():
-        names = [ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if "model name" in ln]
-        cpu = names[0] if names else cpu
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    import jaxlib
-
-    return [
-        f"- machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}",
-        f"- load average at start (1, 5, 15 min): {load}",
-        f"- python {platform.python_version()}, jax / jaxlib {jax.__version__} / "
-        f"{jaxlib.__version__}"
-        f" on {jax.devices()[0].platform}, x64 {jax.config.jax_enable_x64}",
-        f"- XLA_FLAGS (after `import pdgn_jax`): `{os.environ.get('XLA_FLAGS', '')}`",
-    ]
-
-
-def fmt_time(t: Timing, per: int = 1) -> str:
-    return f"{1e3 * t.wall / per:,.0f} ms (best {1e3 * t.best / per:,.0f})"
 
 
 def main() -> None:
@@ -675,17 +422,8 @@ def main() -> None:
 
 
 def write_doc(path: Path, text: str) -> None:
-    """Replace the generated block of `path` (kept analysis around it), or create the file."""
     cmd = "make bench-train  # .venv/bin/python benchmarks/bench_train.py --out " + str(path)
-    block = f"{BEGIN}\n\n```\n{cmd}\n```\n\n{text}\n\n{END}"
-    if path.exists() and BEGIN in path.read_text():
-        old = path.read_text()
-        head, rest = old.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1] if END in rest else ""
-        path.write_text(head + block + tail)
-    else:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(f"# Trainer benchmark (`make bench-train`)\n\n{block}\n")
+    write_generated(path, "bench_train", text, cmd, "Trainer benchmark (`make bench-train`)")
 
 
 if __name__ == "__main__":

@@ -31,14 +31,14 @@ import dataclasses
 import gc
 import os
 import resource
-import sys
-import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from bench_train import analytic_flops, compile_timed, cost_flops, header, run_once
+from bench_flops import analytic_flops, cost_flops
+from bench_timing import compile_timed, header, run_once
+from gendoc import command_line, write_generated
 
 from pdgn_jax.config import TrainConfig, resolve
 from pdgn_jax.learner.trainer import RunnerState, Trainer
@@ -360,12 +360,8 @@ def main(argv=None) -> str:
     text = report(machine, config, trainer, one, many, flops, args.episodes, max_rss())
     print("\n" + text)
     if args.out:
-        command = "python benchmarks/engagement_paper.py " + " ".join(argv or sys.argv[1:])
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(
-            f"# Paper-scale engagement: time, FLOPs, memory (`make bench-engagement-paper`)\n\n"
-            f"Produced by `{command.strip()}` ({time.strftime('%Y-%m-%d')}).\n\n{text}\n"
-        )
+        title = "Paper-scale engagement: time, FLOPs, memory (`make bench-engagement-paper`)"
+        write_generated(args.out, "engagement_paper", text, command_line(__file__, argv), title)
     return text
 
 

@@ -37,6 +37,8 @@ import threading
 import time
 from pathlib import Path
 
+from gendoc import command_line, write_generated
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # A run of 12 chunks with a checkpoint after every second one (probe env: seconds to compile).
@@ -129,6 +131,14 @@ def _run(argv, phase=None, nth=0, fraction=0.0, env=None, timeout=600):
     cmd = [sys.executable, str(Path(__file__).resolve())]
     cmd += ["--child", phase or "none", str(nth), str(fraction), "--", *argv]
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
+
+
+def _start(argv, env) -> subprocess.Popen:
+    """`pdgn ARGV` started in the background, its output captured."""
+    cmd = [sys.executable, "-m", "pdgn_jax", *argv]
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env
+    )
 
 
 def _final_state(run_dir: Path):
@@ -243,14 +253,7 @@ def main() -> int:
     for trial in range(args.signals):
         sig = (signal.SIGTERM, signal.SIGINT)[trial % 2]
         run_dir = work / f"signal{trial:02d}"
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "pdgn_jax", *TRAIN, "--out", str(run_dir)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-            env=env,
-        )
+        proc = _start([*TRAIN, "--out", str(run_dir)], env)
         timing_path = run_dir / "timing.jsonl"
         while proc.poll() is None and not (timing_path.exists() and timing_path.stat().st_size):
             time.sleep(0.05)
@@ -270,14 +273,7 @@ def main() -> int:
     # TWO CONCURRENT RESUMES: the second is refused while the first is alive
     run_dir = work / "concurrent"
     _run([*TRAIN, "--out", str(run_dir), "--set", "episodes=120"], "chunk", 4, 0.5, env)
-    first = subprocess.Popen(
-        [sys.executable, "-m", "pdgn_jax", "train", "--resume", str(run_dir), "--no-progress"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=ROOT,
-        env=env,
-    )
+    first = _start(["train", "--resume", str(run_dir), "--no-progress"], env)
     # the killed run left its pid in the lock file: wait until the first resume owns it
     lock = run_dir / "pdgn.lock"
     while first.poll() is None and not lock.read_text().startswith(str(first.pid)):
@@ -313,11 +309,11 @@ def main() -> int:
     log(f"total {time.time() - tic:.0f} s")
     if args.out:
         body = "\n".join(f"    {line}" for line in lines)
-        args.out.write_text(
-            "# Fault injection (`python benchmarks/faults.py`)\n\n"
+        text = (
             f"Run config: `pdgn {' '.join(TRAIN)}`; {args.kills} kill -9 trials, "
-            f"{args.signals} signal trials, seed {args.seed}.\n\n{body}\n"
+            f"{args.signals} signal trials, seed {args.seed}.\n\n{body}"
         )
+        write_generated(args.out, "faults", text, command_line(__file__), "Fault injection")
     shutil.rmtree(work, ignore_errors=True)
     return 0 if all(r[2] for r in results) else 1
 
