@@ -124,10 +124,10 @@ from pdgn_jax.config import resolve
 from pdgn_jax.driver.devices import Layout
 from pdgn_jax.learner.trainer import Trainer
 
-base = resolve("probe", "pdqn", "smoke")
+base = resolve("probe", "dqn", "smoke")  # the cheapest learner to compile; its settings traced
 configs = [
     base,
-    dataclasses.replace(base, lr_actor=3e-3, gamma=0.5, eps_decay=0.3),
+    dataclasses.replace(base, lr_critic=3e-3, gamma=0.5, eps_decay=0.3),
     dataclasses.replace(base, lr_critic=1e-2, tau=0.05, eps_decay=0.1),
 ]
 seeds = [0, 1, 2]
