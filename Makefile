@@ -43,8 +43,10 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
+# The default suite on TEST_WORKERS pytest-xdist workers (0: in this process, one test at a time).
+TEST_WORKERS ?= 2
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 # Long end-to-end checks (learning on spread quick, …), excluded from `make test`.
 test-slow: install
