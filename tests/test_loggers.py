@@ -20,8 +20,8 @@ pytest.importorskip("tensorboardX")
 pytest.importorskip("tensorboard")
 pytest.importorskip("wandb")
 
-# the spread smoke run of tests/test_cli.py (2 seeds, 6 episodes): its compiled chunk is shared
-SMOKE = ["train", "--env", "spread", "--preset", "smoke", "--seeds", "2", "--no-progress"]
+# a smoke run of the probe (2 seeds, 6 episodes): the cheapest P-DGN chunk to compile
+SMOKE = ["train", "--env", "probe", "--preset", "smoke", "--seeds", "2", "--no-progress"]
 
 
 def tensorboard_scalars(logdir: Path) -> dict[str, dict[int, float]]:
@@ -107,7 +107,7 @@ def test_a_resumed_run_logs_each_episode_once(tmp_path, monkeypatch):
 
     monkeypatch.setattr(event_file_writer, "time", SimpleNamespace(time=lambda: 1766000000.5))
 
-    config = resolve("spread", "pdgn", "smoke")
+    config = resolve("probe", "pdgn", "smoke")
     out = tmp_path / "run"
     prepare_run_dir(out, config, [0, 1])
     quiet = dict(progress=False, log=lambda *_: None, log_to=("tensorboard", "wandb"))
