@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pdgn_jax.config import resolve
-from pdgn_jax.driver.runner import _postfix, applicable_losses
+from pdgn_jax.driver.chunk_metrics import applicable_losses, bar_text
 
 
 @pytest.mark.parametrize(
@@ -36,9 +36,9 @@ def test_the_bar_marks_an_evaluation_before_any_gradient_step_untrained():
         "epsilon": np.array([[1.0], [0.99], [0.98]]),
         "gradient_steps": np.array([[0.0], [0.0], [5.0]]),
     }
-    assert "test -40.00 (untrained)," in _postfix(metrics, 1.0, learned_before=False)
-    assert "test -40.00," in _postfix(metrics, 1.0, learned_before=True)
+    assert "test -40.00 (untrained)," in bar_text(metrics, 1.0, learned_before=False)
+    assert "test -40.00," in bar_text(metrics, 1.0, learned_before=True)
     stepped = {**metrics, "gradient_steps": np.array([[0.0], [5.0], [5.0]])}
-    assert "test -40.00," in _postfix(stepped, 1.0, learned_before=False)
+    assert "test -40.00," in bar_text(stepped, 1.0, learned_before=False)
     none = {**metrics, "test_reward": np.full((3, 1), nan)}
-    assert "test -," in _postfix(none, 1.0, learned_before=False)
+    assert "test -," in bar_text(none, 1.0, learned_before=False)

@@ -24,9 +24,10 @@ from pdgn_jax.cli import main
 from pdgn_jax.config import resolve
 from pdgn_jax.driver import rundir, runner
 from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.chunk_metrics import first_failure
 from pdgn_jax.driver.progress import Eta, format_eta
 from pdgn_jax.driver.rundir import LOCK_NAME, AppendLog, hold, read_jsonl, write_atomic
-from pdgn_jax.driver.runner import _first_failure, _Signals, prepare_run_dir, run_training
+from pdgn_jax.driver.runner import _Signals, prepare_run_dir, run_training
 from pdgn_jax.learner.trainer import Trainer
 
 
@@ -345,14 +346,14 @@ def test_a_nan_evaluation_stops_the_run_like_a_nan_loss():
         "test_reward": np.array([[nan, nan], [nan, nan], [-1.0, -2.0]]),  # NaN: no evaluation
         "critic_loss": np.zeros((3, 2)),
     }
-    assert _first_failure(metrics, 0, [7, 8], ("critic_loss",), config) is None
+    assert first_failure(metrics, 0, [7, 8], ("critic_loss",), config) is None
     metrics["test_reward"][2, 1] = nan
-    assert _first_failure(metrics, 0, [7, 8], ("critic_loss",), config) == (2, 8, "test_reward")
+    assert first_failure(metrics, 0, [7, 8], ("critic_loss",), config) == (2, 8, "test_reward")
     # a fixed controller (no losses) is watched too: evaluation is all it has
-    assert _first_failure(metrics, 0, [7, 8], (), config) == (2, 8, "test_reward")
+    assert first_failure(metrics, 0, [7, 8], (), config) == (2, 8, "test_reward")
     # the first bad episode wins, whichever key it is in (episodes 3..5: 5 evaluates)
     metrics["critic_loss"][1, 0] = np.inf
-    assert _first_failure(metrics, 3, [7, 8], ("critic_loss",), config) == (4, 7, "critic_loss")
+    assert first_failure(metrics, 3, [7, 8], ("critic_loss",), config) == (4, 7, "critic_loss")
 
 
 # a whole-program compile of its own: slow suite

@@ -12,8 +12,9 @@ from pdgn_jax.cli import main
 from pdgn_jax.config import resolve
 from pdgn_jax.driver import sweep
 from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.chunk_metrics import read_lane_failures
 from pdgn_jax.driver.devices import Layout
-from pdgn_jax.driver.runner import _note_lane_failures, _Run, read_lane_failures, read_rows
+from pdgn_jax.driver.runner import _note_lane_failures, _Run, read_rows
 from pdgn_jax.errors import UserError
 from pdgn_jax.learner.hparams import structure, traced_names
 from pdgn_jax.learner.trainer import Trainer

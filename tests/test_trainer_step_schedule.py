@@ -12,7 +12,7 @@ from bester_helpers import Countdown, bester_config
 from pins import assert_close_to_recorded
 
 from pdgn_jax.config import resolve
-from pdgn_jax.driver.runner import _first_failure
+from pdgn_jax.driver.chunk_metrics import first_failure
 from pdgn_jax.learner.trainer import Trainer
 
 KEY = jax.random.PRNGKey(0)
@@ -250,6 +250,6 @@ def test_the_runner_takes_nan_losses_of_episodes_without_gradient_steps_for_no_l
     nan = np.full((2, 1), np.nan, np.float32)
     metrics = {"train_reward": np.ones((2, 1)), "test_reward": nan, "critic_loss": nan}
     quiet = {**metrics, "gradient_steps": np.zeros((2, 1), np.float32)}
-    assert _first_failure(quiet, 0, [5], ("critic_loss",), config) is None
+    assert first_failure(quiet, 0, [5], ("critic_loss",), config) is None
     stepped = {**metrics, "gradient_steps": np.array([[0.0], [3.0]], np.float32)}
-    assert _first_failure(stepped, 0, [5], ("critic_loss",), config) == (1, 5, "critic_loss")
+    assert first_failure(stepped, 0, [5], ("critic_loss",), config) == (1, 5, "critic_loss")

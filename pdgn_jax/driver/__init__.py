@@ -1,6 +1,7 @@
 """The driver: the Python that runs the compiled program from outside, between its chunks.
 
-The runner (chunks in; metrics, checkpoints, progress and signals out), the run directory's files
+The runner (chunks in; metrics, checkpoints, progress and signals out) and its reading of a
+chunk's metrics (chunk_metrics: rows, failures, the bar's text), the run directory's files
 and its lock, orbax checkpoints, the layout of lanes over devices and processes, sweeps (points as
 lanes of as few programs as their settings allow), the experiment loggers, and greedy rollouts of
 a saved run (for render and benchmarks).

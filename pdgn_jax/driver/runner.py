@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import signal
 import time
@@ -21,6 +20,14 @@ import numpy as np
 
 from pdgn_jax.config import TrainConfig
 from pdgn_jax.driver.checkpoint import Checkpoints
+from pdgn_jax.driver.chunk_metrics import (
+    LANE_FAILURES,
+    applicable_losses,
+    bar_text,
+    chunk_rows,
+    first_failure,
+    read_lane_failures,
+)
 from pdgn_jax.driver.devices import Layout, placement, x64_warning
 from pdgn_jax.driver.distributed import barrier, primary
 from pdgn_jax.driver.progress import Eta, format_eta, progress_bar
@@ -41,18 +48,6 @@ from pdgn_jax.learner.trainer import METRIC_KEYS, Trainer
 
 # the run directory's files are rundir's; these names are imported from here by commands
 __all__ = ["load_run_config", "prepare_run_dir", "read_rows", "run_training", "summarise"]
-
-
-def applicable_losses(config: TrainConfig) -> tuple[str, ...]:
-    """The losses an algorithm has; the others are written as null."""
-    if not config.learns:
-        return ()
-    if config.algo == "dqn":
-        return ("critic_loss",)
-    # P-DQN has no attention; P-DGN-R has attention but no TRR term (λ = 0): no TRR loss either
-    if config.relation_kernels == 0 or config.trr_weight == 0.0:
-        return ("critic_loss", "actor_loss")
-    return ("critic_loss", "actor_loss", "trr_loss")
 
 
 class _Signals:
@@ -145,55 +140,6 @@ class _Run:
             return "(untouched)"
         last = self.checkpoints.latest()
         return f"(episode {last})" if last is not None else "(none was saved yet)"
-
-
-def _rows(
-    metrics: dict, first_episode: int, seeds: Sequence[int], losses: tuple[str, ...], warmup: int
-) -> list[dict]:
-    """Chunk metrics f[E, S] -> one dict per episode per seed; NaN and inapplicable -> None."""
-    arrays = {k: np.asarray(v) for k, v in metrics.items()}
-    rows = []
-    for e in range(arrays["train_reward"].shape[0]):
-        episode = first_episode + e
-        for s, seed in enumerate(seeds):
-            row = {"episode": episode, "seed": int(seed)}
-            for key in METRIC_KEYS:
-                value = float(arrays[key][e, s])
-                inapplicable = key.endswith("_loss") and (key not in losses or episode < warmup)
-                # float32 carries 7 significant digits; more would be noise in the file
-                row[key] = None if inapplicable or math.isnan(value) else float(f"{value:.7g}")
-            rows.append(row)
-    return rows
-
-
-def _first_failure(metrics: dict, first_episode: int, seeds, losses, config: TrainConfig):
-    """(episode, seed, key) of the first non-finite loss, reward or evaluation, or None."""
-    watched = [*losses, "test_reward"]
-    # a fixed controller (no losses) has no training episodes: only its evaluations are watched
-    if losses:
-        watched.insert(0, "train_reward")
-    first = None
-    for key in watched:
-        values = np.asarray(metrics[key])
-        rows = np.arange(values.shape[0]) + first_episode
-        if key.endswith("_loss"):
-            live = rows >= config.warmup_episodes
-        elif key == "test_reward":
-            # NaN is how the trainer says "no evaluation this episode"; the same test as its own
-            live = ((rows + 1) % config.eval_every == 0) | (rows == config.episodes - 1)
-        else:
-            live = np.ones_like(rows, bool)
-        live = live[:, None]
-        if key.endswith("_loss") and "gradient_steps" in metrics:
-            # an episode without gradient steps has NaN losses by design (the "step" schedule
-            # before its replay holds warmup_transitions)
-            live = live & (np.asarray(metrics["gradient_steps"]) > 0)
-        bad = ~np.isfinite(values) & live
-        if bad.any():
-            e, s = np.argwhere(bad)[0]
-            if first is None or rows[e] < first[0]:
-                first = (int(rows[e]), int(seeds[s]), key)
-    return first
 
 
 def run_training(
@@ -355,7 +301,7 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
         state, metrics = run.layout.train_chunk(run.trainer, state, n)
         metrics = run.layout.gather(metrics)
         seconds = time.perf_counter() - tic
-        rows = _rows(metrics, episode, seeds, losses, config.warmup_episodes)
+        rows = chunk_rows(metrics, episode, seeds, losses, config.warmup_episodes)
         # a replay out of frames has handed out wrong o′ since (replay.py): stop, keep nothing
         if np.any(run.layout.gather_lanes(state.seeds.buffer.overflowed)):
             return (
@@ -369,7 +315,7 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
             _note_lane_failures(run, metrics, episode, losses)
             failure = None
         else:
-            failure = _first_failure(metrics, episode, seeds, losses, config)
+            failure = first_failure(metrics, episode, seeds, losses, config)
         if failure:
             bad_episode, bad_seed, key = failure
             run.append_rows([r for r in rows if r["episode"] < bad_episode])
@@ -397,7 +343,7 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
         chunks += 1
         stop = run.max_chunks is not None and chunks >= run.max_chunks
         run.bar.update(n)
-        postfix = _postfix(metrics, n / seconds, learned)
+        postfix = bar_text(metrics, n / seconds, learned)
         learned = learned or bool(np.any(np.asarray(metrics.get("gradient_steps", 1)) > 0))
         run.bar.set_postfix_str(f"{format_eta(eta.remaining(episode))}, {postfix}", refresh=False)
         crossed = episode // config.ckpt_every > previous // config.ckpt_every
@@ -417,17 +363,6 @@ def _loop(run: _Run, state, start: int) -> tuple[str, str, str | None]:
     return "finished", "", None
 
 
-LANE_FAILURES = "lane_failures.json"
-
-
-def read_lane_failures(run_dir: Path) -> dict[int, dict]:
-    """{lane id: {"episode", "key"}} of a sweep program's lanes that turned non-finite."""
-    path = Path(run_dir) / LANE_FAILURES
-    if not path.exists():
-        return {}
-    return {int(k): v for k, v in json.loads(path.read_text()).items()}
-
-
 def _note_lane_failures(run: _Run, metrics: dict, first_episode: int, losses) -> None:
     """Record each lane's first non-finite value (lane_failures.json, written atomically);
     rows already hold null there, and the lane trains on with the others."""
@@ -437,30 +372,10 @@ def _note_lane_failures(run: _Run, metrics: dict, first_episode: int, losses) ->
         if lane in known:
             continue
         one = {k: np.asarray(v)[:, s : s + 1] for k, v in metrics.items()}
-        failure = _first_failure(one, first_episode, [lane], losses, run.config)
+        failure = first_failure(one, first_episode, [lane], losses, run.config)
         if failure:
             new[lane] = {"episode": failure[0], "key": failure[2]}
     if new:
         known.update(new)
         merged = {str(k): v for k, v in sorted(known.items())}
         write_atomic(run.run_dir / LANE_FAILURES, json.dumps(merged, indent=2) + "\n")
-
-
-def _postfix(metrics: dict, episodes_per_s: float, learned_before: bool = True) -> str:
-    """The bar's text after a chunk. The last evaluation is marked "(untrained)" when no
-    gradient step came before it (this chunk's `gradient_steps` up to it, and `learned_before`:
-    some step in an earlier chunk): a warm-up evaluation is the initial policy's, often below
-    random, and says nothing about learning."""
-    last_train = np.asarray(metrics["train_reward"])[-1]
-    train = f"{float(np.mean(last_train)):.2f}" if np.all(np.isfinite(last_train)) else "-"
-    tests = np.asarray(metrics["test_reward"])
-    finite = [e for e, row in enumerate(tests) if np.all(np.isfinite(row))]
-    test = "-"
-    if finite:
-        e = finite[-1]
-        test = f"{float(np.mean(tests[e])):.2f}"
-        steps = np.asarray(metrics.get("gradient_steps", np.ones_like(tests)))
-        if not learned_before and not np.any(steps[: e + 1] > 0):
-            test += " (untrained)"
-    eps = float(np.asarray(metrics["epsilon"])[-1, 0])
-    return f"{episodes_per_s:.2f} ep/s, train {train}, test {test}, ε {eps:.3f}"

@@ -294,8 +294,8 @@ def _split_program(sweep: Sweep, program: Program, out: Path, log) -> None:
     """The finished program's lanes -> one usual run directory per point; then the program's
     checkpoints (the same arrays as the points') are removed."""
     from pdgn_jax.driver.checkpoint import Checkpoints
+    from pdgn_jax.driver.chunk_metrics import read_lane_failures
     from pdgn_jax.driver.rundir import hold, read_rows
-    from pdgn_jax.driver.runner import read_lane_failures
     from pdgn_jax.learner.trainer import Trainer
 
     directory = out / program.dir
