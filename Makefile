@@ -16,7 +16,7 @@ OUT    ?=
 RUN    ?=
 ARGS   ?=
 
-.PHONY: install test test-slow lint train experiment report render bench-env bench-train \
+.PHONY: install test test-slow lint train experiment ladder report render bench-env bench-train \
 	bench-step-schedule bench-engagement-paper install-peers install-torch install-cuda \
 	install-original constraints clean FORCE
 
@@ -61,6 +61,12 @@ train: install
 experiment: install
 	$(PDGN) experiment --env $(ENV) --seeds $(SEEDS) --preset $(PRESET) \
 		$(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
+
+# The learnability ladder on spread (experiments/spread_ladder.py): every learner and the two
+# references on every rung into runs/spread-ladder (or OUT), then g per learner and rung.
+# make ladder SEEDS=3 [SET="env.landmark_order=nearest" OUT=runs/spread-ladder-nearest]
+ladder: install
+	$(PDGN) ladder --seeds $(SEEDS) $(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
 
 report: install
 	$(PDGN) report $(or $(OUT),runs/$(ENV)-$(PRESET))

@@ -82,9 +82,9 @@ def controller_action(agent: ParamAgent, env_state, greedy_x: jax.Array):
     """The nearest-landmark controller's (kind i32[N], x f[N, P]): its own kind's columns, the
     greedy x elsewhere, so that Q sees the controller's action differ from the greedy one only
     in what the env reads (a critic without multipass also looks at the other columns)."""
-    from spread_reference import nearest_landmark  # a sibling script: benchmarks/ is on sys.path
+    from envs_jax.spread_scripted import nearest_landmark_action
 
-    action = nearest_landmark(agent.env, env_state)
+    action = nearest_landmark_action(agent.env, env_state)
     own = jnp.asarray(agent.env.param_kind)[None, :] == action.kind[:, None]
     return action.kind, jnp.where(own, action.param, greedy_x)
 

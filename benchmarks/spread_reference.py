@@ -17,31 +17,14 @@ import jax
 import jax.numpy as jnp
 
 import envs_jax
-
-
-def nearest_landmark(env, state, gain: float = 3.0) -> envs_jax.HybridAction:
-    n = env.num_agents
-    rows = jnp.arange(n)
-    delta = state.landmark_pos[None] - state.agent_pos[:, None]  # [N, L, 2]
-    target = delta[rows, jnp.argmin(jnp.sum(delta**2, -1), 1)]
-    err = target - 0.5 * state.agent_vel  # brake on the way in
-    axis = jnp.argmax(jnp.abs(err), 1)
-    negative = err[rows, axis] < 0
-    kind = jnp.where(axis == 0, jnp.where(negative, 1, 2), jnp.where(negative, 3, 4))
-    kind = jnp.where(jnp.linalg.norm(err, axis=1) < 0.02, 0, kind).astype(jnp.int32)
-    magnitude = jnp.clip(gain * jnp.abs(err[rows, axis]), 0.0, 1.0)
-    param = jnp.zeros((n, env.num_kinds)).at[rows, kind].set(magnitude)
-    return envs_jax.HybridAction(kind=kind, param=param)
+from envs_jax.spread_scripted import nearest_landmark_action, still_action
 
 
 def policies(env):
-    still = envs_jax.HybridAction(
-        kind=jnp.zeros(env.num_agents, jnp.int32), param=jnp.zeros((env.num_agents, env.num_kinds))
-    )
     return {
-        "stand still (no_action)": lambda state, key: still,
+        "stand still (no_action)": lambda state, key: still_action(env, state),
         "uniform random": lambda state, key: env.sample_action(key),
-        "nearest-landmark controller": lambda state, key: nearest_landmark(env, state),
+        "nearest-landmark controller": lambda state, key: nearest_landmark_action(env, state),
     }
 
 

@@ -62,6 +62,12 @@ class SpreadConfig:
     contact_force: float = 100.0
     contact_margin: float = 1e-3
     spawn_range: float = 1.0  # agents and landmarks uniform in [−spawn_range, spawn_range]²
+    # The observation's layout of the landmarks (not the paper's; the ladder's lever, issue 18):
+    # "index" lists them in the env's order, the same for every agent (the paper's); "nearest"
+    # lists each agent's landmarks nearest first. observed_landmarks > 0 keeps that many (the
+    # nearest; needs "nearest"); 0 keeps all.
+    landmark_order: str = "index"
+    observed_landmarks: int = 0
 
     def validate(self) -> None:
         if self.num_agents < 1 or self.num_landmarks < 1:
@@ -72,6 +78,14 @@ class SpreadConfig:
             raise ConfigError(f"local_ratio={self.local_ratio} must lie in [0, 1]")
         if self.contact_margin <= 0 or self.mass <= 0:
             raise ConfigError("contact_margin and mass must be positive")
+        if self.landmark_order not in ("index", "nearest"):
+            raise ConfigError(f"landmark_order={self.landmark_order!r}: valid index, nearest")
+        if not 0 <= self.observed_landmarks <= self.num_landmarks:
+            raise ConfigError(
+                f"observed_landmarks={self.observed_landmarks} must lie in 0..num_landmarks"
+            )
+        if self.observed_landmarks and self.landmark_order != "nearest":
+            raise ConfigError("observed_landmarks > 0 needs landmark_order=nearest")
 
 
 @struct.dataclass
@@ -95,7 +109,11 @@ class Spread(Environment):
     # attributes of the SPEC §3 contract
     @property
     def obs_dim(self) -> int:
-        return 4 + 2 * self.config.num_landmarks + 2 * self.config.num_neighbors
+        return 4 + 2 * self.observed_landmarks + 2 * self.config.num_neighbors
+
+    @property
+    def observed_landmarks(self) -> int:
+        return self.config.observed_landmarks or self.config.num_landmarks
 
     @property
     def num_neighbors(self) -> int:
@@ -212,11 +230,14 @@ class Spread(Environment):
         return mpe, local, collisions
 
     def _observe(self, state: SpreadState, neighbors: jax.Array, mask: jax.Array) -> jax.Array:
-        """f[N, obs_dim]: own velocity, own position, landmarks relative to the agent, then the
-        K nearest agents within R_com relative to the agent (the graph C), nearest first,
-        zero-padded."""
+        """f[N, obs_dim]: own velocity, own position, landmarks relative to the agent (in the
+        env's order, or nearest first: `landmark_order`), then the K nearest agents within R_com
+        relative to the agent (the graph C), nearest first, zero-padded."""
         pos = state.agent_pos
-        landmarks = state.landmark_pos[None, :, :] - pos[:, None, :]
+        landmarks = state.landmark_pos[None, :, :] - pos[:, None, :]  # [N, L, 2]
+        if self.config.landmark_order == "nearest":
+            order = jnp.argsort(jnp.sum(landmarks**2, -1), axis=1)[:, : self.observed_landmarks]
+            landmarks = jnp.take_along_axis(landmarks, order[..., None], axis=1)
         others = gather_relative(pos, neighbors, mask)
         n = pos.shape[0]
         return jnp.concatenate(

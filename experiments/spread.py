@@ -43,6 +43,33 @@ PAPER = {
     "env_overrides": {},  # Table 4's env settings are the spread env's defaults
 }
 
+# Bester, James & Konidaris 2019's own recipe (experiments/bester_protocol.py's LEARNER and
+# their Platform networks): one gradient step per env step once 500 transitions are held,
+# constant step sizes 1e-3 / 1e-4, τ 0.1 / 0.001, one hidden layer of 128.
+BESTER_ON_SPREAD = {
+    "update_schedule": "step",
+    "warmup_episodes": 0,
+    "warmup_transitions": 500,
+    "lr_critic": 1e-3,
+    "lr_actor": 1e-4,
+    "lr_schedule": "constant",
+    "tau": 0.1,
+    "tau_actor": 0.001,
+    "max_grad_norm": 10.0,
+    "critic_hidden": (128,),
+    "policy_hidden": (128,),
+}
+# A fixed reference (stand still, the nearest-landmark controller): one episode, then its final
+# evaluation on 1000 greedy episodes per seed.
+LADDER_REFERENCE = {
+    "episodes": 1,
+    "warmup_episodes": 0,
+    "eval_every": 1,
+    "final_eval_episodes": 1000,
+    "chunk_episodes": 1,
+    "ckpt_every": 1,
+}
+
 PRESETS = {
     "paper": PAPER,
     # About 45 minutes for 5 seeds of P-DGN, P-DQN and DQN on a 2-core CPU (docs/results.md has
@@ -78,6 +105,31 @@ PRESETS = {
             "pdgn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
             "pdqn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
             "dqn": {"lr_critic": 3e-4},
+        },
+    },
+    # The learnability ladder's budget (experiments/spread_ladder.py, docs/diagnosis-spread.md):
+    # each learner's `tuned` recipe on a 600-episode screening schedule scaled as tuned's is,
+    # Bester et al.'s MP-DQN with its own recipe, and the final number of a seed the mean of 100
+    # greedy episodes after training (the 10-episode evaluations swing by ±3 points: the curves).
+    # The fixed references play one episode and are evaluated on 1000 (LADDER_REFERENCE).
+    "ladder": {
+        **PAPER,
+        "episodes": 600,
+        "warmup_episodes": 120,
+        "batch_size": 128,
+        "eps_decay": 1 / 540,  # ε reaches 0.1 at 90 % of the run
+        "lr_kappa": 1200.0,
+        "eval_every": 25,
+        "final_eval_episodes": 100,
+        "chunk_episodes": 25,
+        "ckpt_every": 300,
+        "algo_overrides": {
+            "pdgn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
+            "pdqn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
+            "dqn": {"lr_critic": 3e-4},
+            "bester-mpdqn": BESTER_ON_SPREAD,
+            "still": LADDER_REFERENCE,
+            "nearest-landmark": LADDER_REFERENCE,
         },
     },
     "smoke": {

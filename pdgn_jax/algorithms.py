@@ -29,6 +29,16 @@ _ALL = (
     Algorithm("dqn", "DQN", "dqn"),
     Algorithm("os-scripted", "OS-scripted", "scripted", learns=False, envs=("engagement",)),
     Algorithm("random", "Random", "random", learns=False),
+    # spread's references (envs_jax/spread_scripted.py): the floor and a controller that does not
+    # coordinate, read against in the learnability ladder (experiments/spread_ladder.py)
+    Algorithm("still", "Stand still", "scripted", learns=False, envs=("spread",)),
+    Algorithm(
+        "nearest-landmark",
+        "Nearest-landmark controller",
+        "scripted",
+        learns=False,
+        envs=("spread",),
+    ),
     # Bester, James & Konidaris 2019's P-DQN and MP-DQN (agents_bester.py; docs/design.md): their
     # deterministic parameter network, inverting gradients and exploration, not the P-DGN
     # paper's Gaussian-head P-DQN baseline (`pdqn`)

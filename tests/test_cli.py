@@ -231,7 +231,7 @@ def test_python_m_entry_point_has_no_traceback():
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "pdgn: error: unknown algo 'nope'; valid: pdgn, pdgn-r, pdqn, dqn, os-scripted, random, "
-        "bester-pdqn, bester-mpdqn"
+        "still, nearest-landmark, bester-pdqn, bester-mpdqn"
     ]
 
 

@@ -92,14 +92,14 @@ def test_actor_slope_is_the_finite_difference_of_the_summed_q_in_the_mean(agent)
 
 def test_controller_action_changes_only_its_own_kinds_columns(agent):
     agent, _ = agent
-    from spread_reference import nearest_landmark
+    from envs_jax.spread_scripted import nearest_landmark_action
 
     @jax.jit
     def both(key):
         _, env_state = agent.env.reset(key)
         greedy_x = jnp.full((agent.env.num_agents, agent.env.param_dim), 0.5)
         got = diagnose.controller_action(agent, env_state, greedy_x)
-        return got, nearest_landmark(agent.env, env_state)
+        return got, nearest_landmark_action(agent.env, env_state)
 
     (kind, x), want = jax.device_get(both(jax.random.PRNGKey(3)))
     np.testing.assert_array_equal(kind, want.kind)

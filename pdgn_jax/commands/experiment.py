@@ -54,10 +54,8 @@ def table_algorithms(env: str) -> tuple[str, ...]:
 
 def run(args) -> int:
     from pdgn_jax.commands import report
-    from pdgn_jax.config import parse_sets, resolve, same_run
-    from pdgn_jax.driver.distributed import barrier, initialize, primary
-    from pdgn_jax.driver.rundir import hold
-    from pdgn_jax.driver.runner import load_run_config, prepare_run_dir, run_training
+    from pdgn_jax.config import parse_sets, resolve
+    from pdgn_jax.driver.distributed import initialize, primary
 
     initialize(args)  # a multi-process run: before anything touches a device
     seeds = seed_list(args)
@@ -65,14 +63,45 @@ def run(args) -> int:
     train_sets, env_sets = parse_sets(args.set)
     configs = {a: resolve(args.env, a, args.preset, train_sets, env_sets) for a in algos}
     out = args.out or Path("runs") / f"{args.env}-{args.preset}"
+    failed, interrupted = train_each(configs, out, seeds, args)
+    if interrupted:
+        print("pdgn: experiment interrupted; rerun the same command to continue")
+        return exit_code(interrupted)
+    if not primary():  # process 0 reports for a multi-process run
+        return 1 if failed else 0
+    code = 0 if args.no_report else report.make_report(out)
+    return report_failed(failed) or code
+
+
+def report_failed(failed: list[str]) -> int:
+    """1 (and a line on stderr) when some runs failed, else 0."""
+    if not failed:
+        return 0
+    print(
+        f"pdgn: error: {len(failed)} run(s) failed: {', '.join(failed)} (see their "
+        "summary.json; the report marks them incomplete)",
+        file=sys.stderr,
+    )
+    return 1
+
+
+def train_each(configs: dict, out: Path, seeds: list[int], args) -> tuple[list[str], dict | None]:
+    """Train every (algo -> config) into out/<algo>/, skipping the finished runs and resuming the
+    unfinished ones -> (the algorithms whose runs failed, the summary of an interrupted run or
+    None). A failed run does not stop the others; an interrupted one stops them all."""
+    from pdgn_jax.config import same_run
+    from pdgn_jax.driver.distributed import barrier
+    from pdgn_jax.driver.rundir import hold
+    from pdgn_jax.driver.runner import load_run_config, prepare_run_dir, run_training
+
     failed = []
     for algo, config in configs.items():
         run_dir = out / algo
         # every process decides from the same files: process 0 writes only after all have read
-        barrier(f"pdgn-experiment-{algo}")
+        barrier(f"pdgn-experiment-{out}-{algo}")
         with hold(run_dir):
             resume = (run_dir / "config.json").exists()
-            barrier(f"pdgn-experiment-{algo}-read")
+            barrier(f"pdgn-experiment-{out}-{algo}-read")
             if resume:
                 stored, stored_seeds = load_run_config(run_dir)
                 if not same_run(stored, config) or stored_seeds != seeds:
@@ -110,19 +139,8 @@ def run(args) -> int:
                 failed.append(algo)
                 continue
         if summary["status"] == "interrupted":
-            print("pdgn: experiment interrupted; rerun the same command to continue")
-            return exit_code(summary)
-    if not primary():  # process 0 reports for a multi-process run
-        return 1 if failed else 0
-    code = 0 if args.no_report else report.make_report(out)
-    if failed:
-        print(
-            f"pdgn: error: {len(failed)} run(s) failed: {', '.join(failed)} (see their "
-            "summary.json; the report marks them incomplete)",
-            file=sys.stderr,
-        )
-        return code or 1
-    return code
+            return failed, summary
+    return failed, None
 
 
 def _summary(run_dir: Path) -> dict:

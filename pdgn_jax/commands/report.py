@@ -49,6 +49,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from pdgn_jax.report.ladder import is_ladder, make_ladder_report
+
+    if is_ladder(args.dir):  # a ladder reads g per rung and learner
+        return make_ladder_report(args.dir, out=args.out)
     if (Path(args.dir) / "sweep.json").is_file():  # a sweep ranks points, not algorithms
         from pdgn_jax.report.sweep import make_sweep_report
 

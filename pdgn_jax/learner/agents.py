@@ -305,18 +305,26 @@ class ScriptedState:
     steps: jax.Array
 
 
+# fixed controllers by algorithm name: (module, function(env, env_state, key) -> HybridAction)
+CONTROLLERS = {
+    "os-scripted": ("envs_jax.scripted", "os_scripted_action"),
+    "still": ("envs_jax.spread_scripted", "still_action"),
+    "nearest-landmark": ("envs_jax.spread_scripted", "nearest_landmark_action"),
+}
+
+
 class ScriptedAgent:
-    """The engagement env's Olfati–Saber controller (`envs_jax.scripted`), as an algorithm that
-    never learns, so it runs through the same collection, evaluation and report."""
+    """A fixed controller of an env (CONTROLLERS: engagement's Olfati–Saber law, spread's stand
+    still and nearest-landmark push), as an algorithm that never learns, so it runs through the
+    same collection, evaluation and report. The config checks the env it needs (`envs` of
+    pdgn_jax/algorithms.py) before a run directory exists."""
 
     def __init__(self, config: TrainConfig, env):
-        if config.env != "engagement":
-            from envs_jax.core import ConfigError
+        import importlib
 
-            raise ConfigError(f"algo os-scripted needs env engagement, not {config.env!r}")
-        from envs_jax.scripted import os_scripted_action
-
-        self.config, self.env, self.policy = config, env, os_scripted_action
+        module, name = CONTROLLERS[config.algo]
+        self.config, self.env = config, env
+        self.policy = getattr(importlib.import_module(module), name)
 
     def init(self, key: jax.Array) -> ScriptedState:
         del key

@@ -1,0 +1,30 @@
+"""The learnability ladder on the modified simple spread (issue 18, docs/diagnosis-spread.md).
+
+Each rung is a smaller version of the paper's task, from one agent steering to one landmark up
+to the paper's five agents and five landmarks; every learner (LEARNERS) trains on every rung
+with the same recipe (experiments/spread.py's `ladder` preset), beside two fixed references
+(REFERENCES: standing still and the nearest-landmark controller, evaluated on 1000 episodes per
+seed). The report reads each learner on each rung as the controller's share of the gap,
+g = (R − R_still) / (R_ctrl − R_still): 0 is standing still, 1 the controller. Plain data,
+importable without JAX.
+
+    make ladder SEEDS=3          # pdgn ladder --preset ladder --seeds 3 --out runs/spread-ladder
+"""
+
+ENV = "spread"
+LEARNERS = ("pdgn", "pdqn", "dqn", "bester-mpdqn")
+REFERENCES = ("still", "nearest-landmark")  # g = 0 and g = 1
+PRESET = "ladder"
+
+_LOCAL = {"w_base": 0.0, "w_local": 1.0}  # the reward: minus my distance to my nearest landmark
+# name -> (env settings, what the rung asks of a learner); in order, each one step up
+RUNGS = {
+    "a1-l1": ({"num_agents": 1, "num_landmarks": 1}, "steer to one landmark (paper reward mix)"),
+    "a1-l1-local": ({"num_agents": 1, "num_landmarks": 1, **_LOCAL}, "the same, local reward"),
+    "a1-l2-local": ({"num_agents": 1, "num_landmarks": 2, **_LOCAL}, "pick the nearer of two"),
+    "a1-l5-local": ({"num_agents": 1, "num_landmarks": 5, **_LOCAL}, "pick the nearest of five"),
+    "a5-l5-local": ({**_LOCAL}, "five agents, each its own nearest landmark (collisions push)"),
+    "paper": ({}, "the paper's spread: cover every landmark, avoid collisions"),
+}
+# the issue's target, fixed before any run: P-DGN's g >= 0.8 on every rung
+TARGET = {"algo": "pdgn", "g_at_least": 0.8}
