@@ -1,6 +1,6 @@
 """Reference policies on the modified simple spread, for reading the reward scale of Table 5.
 
-    .venv/bin/python benchmarks/spread_reference.py [--episodes 2000]
+    .venv/bin/python benchmarks/spread_reference.py [--episodes 2000] [--set num_agents=1 ...]
 
 Prints the mean ± std episode reward (mean over agents of the undiscounted return, the paper's
 "episode reward") of: standing still (no_action), uniform random hybrid actions, and a hand-written
@@ -44,10 +44,14 @@ def episode_reward(env, policy, key):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2000)
+    parser.add_argument(
+        "--set", nargs="+", default=[], metavar="KEY=VALUE", help="env settings (num_agents=1)"
+    )
     args = parser.parse_args()
-    env = envs_jax.make("spread")
+    sets = dict(kv.split("=", 1) for kv in args.set)
+    env = envs_jax.make("spread", **{k: float(v) if "." in v else int(v) for k, v in sets.items()})
     keys = jax.random.split(jax.random.PRNGKey(0), args.episodes)
-    print(f"spread (paper config), {args.episodes} episodes each")
+    print(f"spread ({' '.join(args.set) or 'paper config'}), {args.episodes} episodes each")
     for name, policy in policies(env).items():
         rewards = jax.jit(jax.vmap(lambda k, p=policy: episode_reward(env, p, k)))(keys)
         print(f"  {name:28s} {float(rewards.mean()):8.2f} ± {float(rewards.std()):.2f}")

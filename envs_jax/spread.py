@@ -64,8 +64,8 @@ class SpreadConfig:
     spawn_range: float = 1.0  # agents and landmarks uniform in [−spawn_range, spawn_range]²
     # The observation's layout of the landmarks (not the paper's; the ladder's lever, issue 18):
     # "index" lists them in the env's order, the same for every agent (the paper's); "nearest"
-    # lists each agent's landmarks nearest first. observed_landmarks > 0 keeps that many (the
-    # nearest; needs "nearest"); 0 keeps all.
+    # lists each agent's landmarks nearest first. observed_landmarks > 0 keeps at most that many
+    # (the nearest; needs "nearest"); 0 keeps all.
     landmark_order: str = "index"
     observed_landmarks: int = 0
 
@@ -80,10 +80,8 @@ class SpreadConfig:
             raise ConfigError("contact_margin and mass must be positive")
         if self.landmark_order not in ("index", "nearest"):
             raise ConfigError(f"landmark_order={self.landmark_order!r}: valid index, nearest")
-        if not 0 <= self.observed_landmarks <= self.num_landmarks:
-            raise ConfigError(
-                f"observed_landmarks={self.observed_landmarks} must lie in 0..num_landmarks"
-            )
+        if self.observed_landmarks < 0:
+            raise ConfigError(f"observed_landmarks={self.observed_landmarks} must be >= 0")
         if self.observed_landmarks and self.landmark_order != "nearest":
             raise ConfigError("observed_landmarks > 0 needs landmark_order=nearest")
 
@@ -113,7 +111,10 @@ class Spread(Environment):
 
     @property
     def observed_landmarks(self) -> int:
-        return self.config.observed_landmarks or self.config.num_landmarks
+        c = self.config
+        return (
+            min(c.observed_landmarks, c.num_landmarks) if c.observed_landmarks else c.num_landmarks
+        )
 
     @property
     def num_neighbors(self) -> int:

@@ -70,6 +70,25 @@ LADDER_REFERENCE = {
     "ckpt_every": 1,
 }
 
+# What `tuned` and `ladder` share: batch, evaluations (a seed's final number is the mean of 100
+# greedy episodes after training: the 10-episode evaluations swing by ±3 points, they are kept
+# for the curves) and each algorithm's recipe.
+_RECIPE = {
+    "batch_size": 128,
+    "eval_every": 25,
+    "final_eval_episodes": 100,
+    "chunk_episodes": 25,
+    "algo_overrides": {
+        # multipass: Q_k sees kind k's parameter only (the diagnosis' first finding)
+        "pdgn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
+        "pdqn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
+        "dqn": {"lr_critic": 3e-4},
+        "bester-mpdqn": BESTER_ON_SPREAD,
+        "still": LADDER_REFERENCE,
+        "nearest-landmark": LADDER_REFERENCE,
+    },
+}
+
 PRESETS = {
     "paper": PAPER,
     # About 45 minutes for 5 seeds of P-DGN, P-DQN and DQN on a 2-core CPU (docs/results.md has
@@ -85,52 +104,37 @@ PRESETS = {
         "chunk_episodes": 25,
         "ckpt_every": 250,
     },
-    # Found by the sweeps of docs/diagnosis-spread.md (one per algorithm, the same grid for P-DGN
-    # and P-DQN, 4 points × 2 seeds at 750 episodes; reports in docs/results/sweep-spread-*):
-    # the quick preset's env, networks, γ, τ, λ, heads and batch, on a 1000-episode schedule
-    # scaled as quick's is (warm-up 20 %, ε reaching 0.1 at 90 %, κ = 2 × episodes), with
-    # MP-DQN's multi-pass critic for the parametrised learners and each algorithm's best step sizes.
+    # The recipe of docs/diagnosis-spread.md (issue 18's ladder): the quick preset's networks, γ,
+    # τ, λ, heads and batch on a 1000-episode schedule scaled as quick's is (warm-up 20 %, ε
+    # reaching 0.1 at 90 %, κ = 2 × episodes), with
+    # - each agent's two nearest landmarks, nearest first, in its observation (the ladder's
+    #   finding: with the landmarks in the env's order no learner learns to pick its nearest one;
+    #   the choice of 2, not 1 or 5, was made with DQN on seeds 0-2, 600 episodes);
+    # - MP-DQN's multi-pass critic for the parametrised learners and each algorithm's best step
+    #   sizes (the sweeps of docs/diagnosis-spread.md, 4 points × 2 seeds at 750 episodes);
+    # - Bester et al.'s MP-DQN with its own recipe, and the final number of a seed the mean of
+    #   100 greedy episodes; the references evaluated on 1000.
     "tuned": {
         **PAPER,
+        **_RECIPE,
         "episodes": 1000,  # quick 2500, paper 5000
         "warmup_episodes": 200,
-        "batch_size": 128,
-        "eps_decay": 1e-3,
+        "eps_decay": 1e-3,  # ε reaches 0.1 at episode 900
         "lr_kappa": 2000.0,
-        "eval_every": 25,
-        "chunk_episodes": 25,
         "ckpt_every": 250,
-        "algo_overrides": {
-            # multipass: Q_k sees kind k's parameter only (the diagnosis' main finding)
-            "pdgn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
-            "pdqn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
-            "dqn": {"lr_critic": 3e-4},
-        },
+        "env_overrides": {"landmark_order": "nearest", "observed_landmarks": 2},
     },
     # The learnability ladder's budget (experiments/spread_ladder.py, docs/diagnosis-spread.md):
-    # each learner's `tuned` recipe on a 600-episode screening schedule scaled as tuned's is,
-    # Bester et al.'s MP-DQN with its own recipe, and the final number of a seed the mean of 100
-    # greedy episodes after training (the 10-episode evaluations swing by ±3 points: the curves).
-    # The fixed references play one episode and are evaluated on 1000 (LADDER_REFERENCE).
+    # the same recipe on a 600-episode screening schedule, in the paper's observation (the
+    # ladder's `--set env.…` gives it another).
     "ladder": {
         **PAPER,
+        **_RECIPE,
         "episodes": 600,
         "warmup_episodes": 120,
-        "batch_size": 128,
-        "eps_decay": 1 / 540,  # ε reaches 0.1 at 90 % of the run
+        "eps_decay": 1 / 540,  # ε reaches 0.1 at episode 486 (81 % of the run)
         "lr_kappa": 1200.0,
-        "eval_every": 25,
-        "final_eval_episodes": 100,
-        "chunk_episodes": 25,
         "ckpt_every": 300,
-        "algo_overrides": {
-            "pdgn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
-            "pdqn": {"multipass": True, "lr_critic": 1e-3, "lr_actor": 1e-4},
-            "dqn": {"lr_critic": 3e-4},
-            "bester-mpdqn": BESTER_ON_SPREAD,
-            "still": LADDER_REFERENCE,
-            "nearest-landmark": LADDER_REFERENCE,
-        },
     },
     "smoke": {
         **PAPER,

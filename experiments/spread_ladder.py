@@ -20,7 +20,6 @@ _LOCAL = {"w_base": 0.0, "w_local": 1.0}  # the reward: minus my distance to my 
 # name -> (env settings, what the rung asks of a learner); in order, each one step up
 RUNGS = {
     "a1-l1": ({"num_agents": 1, "num_landmarks": 1}, "steer to one landmark (paper reward mix)"),
-    "a1-l1-local": ({"num_agents": 1, "num_landmarks": 1, **_LOCAL}, "the same, local reward"),
     "a1-l2-local": ({"num_agents": 1, "num_landmarks": 2, **_LOCAL}, "pick the nearer of two"),
     "a1-l5-local": ({"num_agents": 1, "num_landmarks": 5, **_LOCAL}, "pick the nearest of five"),
     "a5-l5-local": ({**_LOCAL}, "five agents, each its own nearest landmark (collisions push)"),

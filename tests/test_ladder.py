@@ -86,7 +86,7 @@ def test_plan_puts_each_rung_under_the_users_settings():
 
 
 def test_unknown_rungs_and_learners_are_refused_in_one_line(capsys):
-    with pytest.raises(UserError, match="unknown rung nope; valid: a1-l1, a1-l1-local"):
+    with pytest.raises(UserError, match="unknown rung nope; valid: a1-l1, a1-l2-local"):
         ladder_plan("ladder", ["nope"])
     assert main(["ladder", "--algos", "random", "--out", "/nonexistent/x"]) == 2
     err = capsys.readouterr().err

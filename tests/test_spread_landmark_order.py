@@ -41,13 +41,15 @@ def test_observed_landmarks_keeps_the_nearest_k():
     np.testing.assert_allclose(obs[0, 4:8], (LANDMARKS - POS[0])[[1, 2]].ravel())
     np.testing.assert_array_equal(obs[0, 8:], np.zeros(4))  # agent 1 is beyond R_com: padding
     assert env.reset(KEY)[0].shape == (2, env.obs_dim)
+    env, obs = observe(landmark_order="nearest", observed_landmarks=9)  # at most all four
+    assert env.obs_dim == obs.shape[1] == 4 + 8 + 4
 
 
 @pytest.mark.parametrize(
     "settings, message",
     [
         ({"landmark_order": "random"}, "landmark_order='random': valid index, nearest"),
-        ({"landmark_order": "nearest", "observed_landmarks": 5}, "must lie in 0..num_landmarks"),
+        ({"landmark_order": "nearest", "observed_landmarks": -1}, "observed_landmarks=-1 must be"),
         ({"observed_landmarks": 1}, "observed_landmarks > 0 needs landmark_order=nearest"),
     ],
 )
