@@ -41,6 +41,15 @@ def read_ladder(root) -> dict:
     return ladder
 
 
+def _final_episodes(run_dir: Path) -> int | None:
+    """How many greedy episodes a seed's final number averages (config.json)."""
+    try:
+        config = json.loads((run_dir / "config.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return config.get("final_eval_episodes") or config.get("eval_episodes")
+
+
 def _finals(run_dir: Path) -> tuple[list[float], str]:
     """(the seeds' final rewards, "" or why the run does not count)."""
     try:
@@ -98,11 +107,13 @@ def build_ladder_report(root) -> dict:
                 "g_mean": float(np.mean(finite)) if finite.size else float("nan"),
                 "g_ci": list(ci),
             }
-        rungs.append({**rung, "references": refs, "learners": learners})
+        episodes = {a: _final_episodes(root / name / a) for a in (STILL, *ladder["learners"])}
+        rungs.append({**rung, "references": refs, "learners": learners, "episodes": episodes})
     target = ladder.get("target")
     return {
         "preset": ladder.get("preset"),
         "seeds": ladder.get("seeds"),
+        "sets": ladder.get("sets", []),
         "learners": list(ladder["learners"]),
         "target": target,
         "rungs": rungs,
@@ -123,11 +134,17 @@ def _verdict(rungs: list[dict], target: dict | None) -> str:
 
 def render_markdown(report: dict, figure: str | None) -> str:
     learners = report["learners"]
+    counts = {
+        a: {r["episodes"].get(a) for r in report["rungs"]} - {None} for a in (STILL, *learners)
+    }
+    refs, runs = (", ".join(map(str, sorted(counts[a]))) or "?" for a in (STILL, learners[0]))
     lines = [
         "# Spread learnability ladder",
         "",
-        f"Preset `{report['preset']}`, seeds {report['seeds']}. A seed's final number is the mean "
-        "of its greedy episodes after training (the references: 1000 per seed). "
+        f"Preset `{report['preset']}`, seeds {report['seeds']}"
+        + (f", `--set {' '.join(report['sets'])}`" if report.get("sets") else "")
+        + f". A seed's final number is the mean of {runs} greedy episodes after training (the "
+        f"references: {refs} per seed). "
         "g = (R − R_still) / (R_ctrl − R_still): 0 is standing still, 1 the nearest-landmark "
         "controller; the mean over seeds with a percentile-bootstrap 95 % CI (seeds resampled).",
         "",
@@ -171,7 +188,7 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
     from matplotlib.figure import Figure
 
     rungs, learners = report["rungs"], report["learners"]
-    fig = Figure(figsize=(max(6.0, 1.6 * len(rungs)), 4.2), layout="constrained")
+    fig = Figure(figsize=(max(6.0, 1.6 * len(rungs)), 4.6), layout="constrained")
     ax = fig.subplots()
     width = 0.8 / max(1, len(learners))
     x = np.arange(len(rungs))
@@ -191,7 +208,7 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
     ax.set_xticks(x, [r["name"] for r in rungs])
     ax.set_ylabel("g: 0 = stand still, 1 = controller")
     ax.set_title("Spread learnability ladder (mean over seeds, bootstrap 95 % CI)")
-    ax.legend(fontsize=8, ncols=min(5, len(learners) + 1), loc="upper right")
+    fig.legend(loc="outside lower center", ncols=len(learners) + 1, fontsize=8, frameon=False)
     ax.grid(axis="y", alpha=0.3)
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
