@@ -5,6 +5,8 @@ depart from it only to fit a 2-core CPU; each departure is listed where it is ma
 """
 
 ALGORITHMS = ("pdgn", "pdqn", "dqn")  # the columns of Table 5
+# env settings that change only what the agents observe (the report keeps the paper's scale)
+OBSERVATION_SETTINGS = ("landmark_order", "observed_landmarks")
 
 # Table 5 as published: final test reward of 5 runs of 5000 episodes each; `pdgn report` sets it
 # beside ours. tests/test_report.py checks it against experiments/paper_tables.json.

@@ -175,6 +175,25 @@ def test_paper_table_flags_another_env(tmp_path):
     )
 
 
+def test_an_observation_only_change_keeps_the_papers_scale(tmp_path):
+    """Spread's landmark layout changes what the agents see, not the reward: no scale caveat."""
+    seen = {"landmark_order": "nearest", "observed_landmarks": 2}
+    for algo, finals in (("pdgn", PDGN), ("dqn", DQN)):
+        write_run(tmp_path / algo, algo, finals, env_overrides=seen)
+    paper = report.build_report(tmp_path)[0]["paper"]
+    assert paper["env_differs"] == [] and paper["observation_differs"] == [seen]
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "Not the paper's environment" not in md
+    assert (
+        "change only what the agents observe (landmark_order=nearest, observed_landmarks=2)" in md
+    )
+    other = {**seen, "num_agents": 4}  # and another env besides: the scale caveat again
+    for algo, finals in (("pdgn", PDGN), ("dqn", DQN)):
+        write_run(tmp_path / "other" / algo, algo, finals, env_overrides=other)
+    assert report.build_report(tmp_path / "other")[0]["paper"]["env_differs"] == [other]
+
+
 def test_settings_changed_from_the_preset_are_named(tmp_path):
     """A run trained with --set (here lr_critic, env.num_agents) says so in the report's title,
     the figure's title and the runs table; the preset's own values are not listed."""

@@ -319,15 +319,22 @@ def _verdict_lines(report: dict, paper: dict) -> list[str]:
 
 
 def _env_caveat(paper: dict) -> list[str]:
-    if not paper.get("env_differs"):
-        return []
-    settings = "; ".join(
-        ", ".join(f"{k}={v}" for k, v in overrides.items()) for overrides in paper["env_differs"]
-    )
-    return [
-        f"**Not the paper's environment:** these runs override the env ({settings}), so their "
-        "rewards are on another scale than the paper's; compare the ordering, not the magnitudes."
-    ]
+    def listed(key):
+        return "; ".join(", ".join(f"{k}={v}" for k, v in o.items()) for o in paper.get(key, []))
+
+    if paper.get("env_differs"):
+        return [
+            f"**Not the paper's environment:** these runs override the env "
+            f"({listed('env_differs')}), so their rewards are on another scale than the paper's; "
+            "compare the ordering, not the magnitudes."
+        ]
+    if paper.get("observation_differs"):
+        return [
+            f"**The paper's environment, another observation:** these runs change only what the "
+            f"agents observe ({listed('observation_differs')}); the reward and the dynamics are "
+            "the paper's, so the numbers are on its scale."
+        ]
+    return []
 
 
 def _episodes(report: dict) -> str:

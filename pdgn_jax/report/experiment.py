@@ -228,13 +228,27 @@ def _paper(algos: list[Algo]) -> dict | None:
     verdicts = _verdicts(paper, algos)
     overrides = {json.dumps(r.config.get("env_overrides") or {}) for a in algos for r in a.runs}
     env_differs = sorted(overrides - {json.dumps(_paper_env_overrides(algos[0].runs[0]))})
+    differs = [json.loads(o) for o in env_differs]  # our env settings unlike the paper's
+    seen = observation_settings(algos[0].runs[0].config["env"])
     return {
         **paper,
         "results": results,
         "source": paper.get("source", PAPER_SOURCE),
         "verdicts": verdicts,
-        "env_differs": [json.loads(o) for o in env_differs],  # our env settings unlike the paper's
+        "env_differs": [d for d in differs if not set(d) <= seen],
+        # only what the agents observe differs: the rewards are on the paper's scale
+        "observation_differs": [d for d in differs if d and set(d) <= seen],
     }
+
+
+def observation_settings(env: str) -> set[str]:
+    """The env settings that change only what the agents observe, never the reward or the
+    dynamics (experiments/<env>.py's OBSERVATION_SETTINGS; none by default)."""
+    try:
+        module = importlib.import_module(f"experiments.{env}")
+    except ModuleNotFoundError:
+        return set()
+    return set(getattr(module, "OBSERVATION_SETTINGS", ()))
 
 
 def _verdicts(paper: dict, algos: list[Algo]) -> list[dict]:
