@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 import envs_jax
 from envs_jax.spread_scripted import nearest_landmark_action, still_action
+from pdgn_jax.config import parse_sets
 
 
 def policies(env):
@@ -48,8 +49,8 @@ def main() -> None:
         "--set", nargs="+", default=[], metavar="KEY=VALUE", help="env settings (num_agents=1)"
     )
     args = parser.parse_args()
-    sets = dict(kv.split("=", 1) for kv in args.set)
-    env = envs_jax.make("spread", **{k: float(v) if "." in v else int(v) for k, v in sets.items()})
+    _, sets = parse_sets([f"env.{kv}" for kv in args.set])  # the CLI's parsing of values
+    env = envs_jax.make("spread", **sets)
     keys = jax.random.split(jax.random.PRNGKey(0), args.episodes)
     print(f"spread ({' '.join(args.set) or 'paper config'}), {args.episodes} episodes each")
     for name, policy in policies(env).items():

@@ -102,3 +102,11 @@ def test_the_record_grows_rung_by_rung_and_refuses_another_recipe(tmp_path):
     assert record["learners"] == ["pdgn", "dqn"]
     with pytest.raises(UserError, match="holds a ladder with seeds"):
         _record(tmp_path, "ladder", [0, 1, 2], [], ["paper"], ["dqn"])
+
+
+def test_a_torn_ladder_file_is_one_line_for_both_commands(tmp_path, capsys):
+    (tmp_path / "ladder.json").write_text("{")
+    assert main(["report", str(tmp_path)]) == 2
+    assert main(["ladder", "--rungs", "a1-l1", "--algos", "dqn", "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 2 and all("ladder.json unreadable (" in line for line in lines), lines

@@ -84,12 +84,11 @@ def _record(out: Path, preset: str, seeds, sets, rungs, learners) -> None:
     (a ladder grows rung by rung), in the ladder's order; another preset, seeds or --set than
     the recorded ones is refused, so one ladder never mixes recipes."""
     from experiments import spread_ladder as ladder
-    from pdgn_jax.report.ladder import LADDER_FILE
+    from pdgn_jax.report.ladder import LADDER_FILE, is_ladder, read_ladder
 
-    path = out / LADDER_FILE
     same = {"preset": preset, "seeds": seeds, "sets": sets}
-    if path.is_file():
-        old = json.loads(path.read_text())
+    if is_ladder(out):
+        old = read_ladder(out)
         for key, value in same.items():
             if old.get(key) != value:
                 raise UserError(
@@ -109,4 +108,4 @@ def _record(out: Path, preset: str, seeds, sets, rungs, learners) -> None:
             if r in rungs
         ],
     }
-    path.write_text(json.dumps(record, indent=1) + "\n")
+    (out / LADDER_FILE).write_text(json.dumps(record, indent=1) + "\n")

@@ -48,13 +48,18 @@ PAPER_SOURCE = "P-DGN, Biomimetics 2026, 11(4), 232"
 DEFAULT_METRIC = ("test_reward", "test reward")
 
 
-def experiment_metric(env: str) -> tuple[str, str]:
-    """(metrics.jsonl column, label) of the final number experiments/<env>.py reports."""
+def _declared(env: str, name: str, default):
+    """experiments/<env>.py's `name`, or `default` where the file or the name is missing."""
     try:
         module = importlib.import_module(f"experiments.{env}")
     except ModuleNotFoundError:
-        return DEFAULT_METRIC
-    return tuple(getattr(module, "METRIC", DEFAULT_METRIC))
+        return default
+    return getattr(module, name, default)
+
+
+def experiment_metric(env: str) -> tuple[str, str]:
+    """(metrics.jsonl column, label) of the final number experiments/<env>.py reports."""
+    return tuple(_declared(env, "METRIC", DEFAULT_METRIC))
 
 
 def build_report(
@@ -244,11 +249,7 @@ def _paper(algos: list[Algo]) -> dict | None:
 def observation_settings(env: str) -> set[str]:
     """The env settings that change only what the agents observe, never the reward or the
     dynamics (experiments/<env>.py's OBSERVATION_SETTINGS; none by default)."""
-    try:
-        module = importlib.import_module(f"experiments.{env}")
-    except ModuleNotFoundError:
-        return set()
-    return set(getattr(module, "OBSERVATION_SETTINGS", ()))
+    return set(_declared(env, "OBSERVATION_SETTINGS", ()))
 
 
 def _verdicts(paper: dict, algos: list[Algo]) -> list[dict]:

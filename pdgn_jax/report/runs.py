@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from pdgn_jax.algorithms import ALGORITHMS
+from pdgn_jax.errors import UserError
 
 # the report's names, in the paper's column order (pdgn_jax/algorithms.py); unknown algorithms
 # follow, sorted
@@ -35,8 +36,9 @@ ALGO_ORDER = list(DISPLAY_NAMES)
 RUN_SPECIFIC_KEYS = ("seeds", "out", "resume")
 
 
-class ReportError(Exception):
-    """The runs cannot be reported as asked; one line, shown by the CLI as a user error."""
+class ReportError(UserError):
+    """The runs cannot be reported as asked; one line, shown by the CLI as a user error (every
+    command that reads a report's files, `pdgn ladder` among them, gets that for free)."""
 
 
 def display_name(algo: str) -> str:
