@@ -62,11 +62,14 @@ experiment: install
 	$(PDGN) experiment --env $(ENV) --seeds $(SEEDS) --preset $(PRESET) \
 		$(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
 
-# The learnability ladder on spread (experiments/spread_ladder.py): every learner and the two
-# references on every rung into runs/spread-ladder (or OUT), then g per learner and rung.
+# A ladder (experiments/<LADDER>_ladder.py) into runs/<LADDER>-ladder (or OUT), then its report:
+# spread's learnability ladder (every learner and two references on every rung, g per learner
+# and rung) or Platform's learner ladder (one ingredient per rung, from Bester's P-DQN to ours).
 # make ladder SEEDS=3 [SET="env.landmark_order=nearest" OUT=runs/spread-ladder-nearest]
+# make ladder LADDER=platform SEEDS=5
+LADDER ?= spread
 ladder: install
-	$(PDGN) ladder --seeds $(SEEDS) $(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
+	$(PDGN) ladder --env $(LADDER) --seeds $(SEEDS) $(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))
 
 report: install
 	$(PDGN) report $(or $(OUT),runs/$(ENV)-$(PRESET))

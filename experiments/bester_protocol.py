@@ -38,7 +38,8 @@ LEARNER = {  # their agents' optimisation, on both domains
 
 def presets(domain: dict, learner: dict) -> dict:
     """paper (their protocol: COMMON + the domain's settings; Bester's agents get their learner,
-    the P-DGN paper's `pdqn` and `pdgn` keep their own), quick (a first look) and smoke (tests)."""
+    the P-DGN paper's `pdqn` and `pdgn` keep their own), quick (a first look), ladder (the
+    learner ladder's 5000 episodes) and smoke (tests)."""
     bester = {**LEARNER, **learner}
     paper = {
         **COMMON,
@@ -46,16 +47,19 @@ def presets(domain: dict, learner: dict) -> dict:
         "algo_overrides": {a: bester for a in (*BESTER_ALGOS, *ORIGINAL_ALGOS)},
     }
     tiny = {"critic_hidden": (16,), "policy_hidden": (16,)}
+    quick = {
+        **paper,
+        "episodes": 3000,  # theirs 20 000: a first look at the learning curves
+        "eval_every": 250,
+        "final_eval_episodes": 200,
+        "chunk_episodes": 250,
+        "ckpt_every": 1000,
+    }
     return {
         "paper": paper,
-        "quick": {
-            **paper,
-            "episodes": 3000,  # theirs 20 000: a first look at the learning curves
-            "eval_every": 250,
-            "final_eval_episodes": 200,
-            "chunk_episodes": 250,
-            "ckpt_every": 1000,
-        },
+        "quick": quick,
+        # the learner ladder's budget (experiments/<env>_ladder.py): where MP-DQN has learned
+        "ladder": {**quick, "episodes": 5000},
         "smoke": {
             **paper,
             "episodes": 6,

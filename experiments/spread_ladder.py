@@ -8,7 +8,7 @@ seed). The report reads each learner on each rung as the controller's share of t
 g = (R − R_still) / (R_ctrl − R_still): 0 is standing still, 1 the controller. Plain data,
 importable without JAX.
 
-    make ladder SEEDS=3          # pdgn ladder --preset ladder --seeds 3 --out runs/spread-ladder
+    make ladder SEEDS=3          # pdgn ladder --seeds 3 (--env spread, --out runs/spread-ladder)
 """
 
 ENV = "spread"
@@ -17,13 +17,26 @@ REFERENCES = ("still", "nearest-landmark")  # g = 0 and g = 1
 PRESET = "ladder"
 
 _LOCAL = {"w_base": 0.0, "w_local": 1.0}  # the reward: minus my distance to my nearest landmark
-# name -> (env settings, what the rung asks of a learner); in order, each one step up
+# name -> the rung: what it asks of a learner, its env settings (experiments/<env>_ladder.py's
+# format: pdgn_jax/commands/ladder.py); in order, each one step up
 RUNGS = {
-    "a1-l1": ({"num_agents": 1, "num_landmarks": 1}, "steer to one landmark (paper reward mix)"),
-    "a1-l2-local": ({"num_agents": 1, "num_landmarks": 2, **_LOCAL}, "pick the nearer of two"),
-    "a1-l5-local": ({"num_agents": 1, "num_landmarks": 5, **_LOCAL}, "pick the nearest of five"),
-    "a5-l5-local": ({**_LOCAL}, "five agents, each its own nearest landmark (collisions push)"),
-    "paper": ({}, "the paper's spread: cover every landmark, avoid collisions"),
+    "a1-l1": {
+        "does": "steer to one landmark (paper reward mix)",
+        "env": {"num_agents": 1, "num_landmarks": 1},
+    },
+    "a1-l2-local": {
+        "does": "pick the nearer of two",
+        "env": {"num_agents": 1, "num_landmarks": 2, **_LOCAL},
+    },
+    "a1-l5-local": {
+        "does": "pick the nearest of five",
+        "env": {"num_agents": 1, "num_landmarks": 5, **_LOCAL},
+    },
+    "a5-l5-local": {
+        "does": "five agents, each its own nearest landmark (collisions push)",
+        "env": {**_LOCAL},
+    },
+    "paper": {"does": "the paper's spread: cover every landmark, avoid collisions", "env": {}},
 }
 # the issue's target, fixed before any run: P-DGN's g >= 0.8 on every rung
 TARGET = {"algo": "pdgn", "g_at_least": 0.8}

@@ -26,7 +26,10 @@ class _Parser(argparse.ArgumentParser):
 SUBCOMMANDS = {
     "train": ("pdgn_jax.commands.train", "train an algorithm on an env, seeds vmapped"),
     "experiment": ("pdgn_jax.commands.experiment", "train every algorithm of a paper table"),
-    "ladder": ("pdgn_jax.commands.ladder", "the learnability ladder on spread (every rung)"),
+    "ladder": (
+        "pdgn_jax.commands.ladder",
+        "a ladder: spread's learnability ladder, Platform's learner ladder (every rung)",
+    ),
     "sweep": ("pdgn_jax.commands.sweep", "a grid or random search over settings, points vmapped"),
     "report": ("pdgn_jax.commands.report", "statistical report of an experiment directory"),
     "render": ("pdgn_jax.commands.render", "animate one greedy evaluation episode of a run"),

@@ -1,16 +1,20 @@
-"""The learnability ladder's report: each learner on each rung as the controller's share g.
+"""A ladder's report (written by `pdgn ladder`): every learner on every rung, and what each
+rung's change costs against the rung it comes from.
 
-A ladder directory (written by `pdgn ladder`) holds ladder.json (the rungs, in order, with their
-env settings) and one experiment directory per rung, with a run per algorithm: the learners and
-the two fixed references of experiments/spread_ladder.py. A seed's final number is its run's
-`final_test_reward` (the mean of the last evaluation's `final_eval_episodes` greedy episodes). Per
-rung and learner:
+A ladder directory holds ladder.json (the rungs, in order, with their settings, the learners,
+the references and the env's metric) and one experiment directory per rung, with a run per
+algorithm. A seed's final number is its run's `final_<metric>` in summary.json (the mean of the
+last evaluation's `final_eval_episodes` greedy episodes). Each seed's value is
 
-    g_s = (R_s − R_still) / (R_ctrl − R_still)        for each seed s,
+    g_s = (R_s − R_floor) / (R_ceiling − R_floor)   with references (spread: still, controller),
 
-with R_still and R_ctrl the references' means over all their seeds' episodes, then the mean of g
-over seeds and its percentile-bootstrap 95 % CI (stats.bootstrap_ci with the mean, seeds
-resampled). Reads only plain files (numpy, matplotlib; never jax), as the experiment report.
+R_floor and R_ceiling the references' means over all their seeds' episodes, or the final number
+itself on a ladder without references (Platform's learner ladder: the return). Per rung and
+learner: the mean over seeds and its percentile-bootstrap 95 % CI (stats.bootstrap_ci with the
+mean, seeds resampled). A rung that comes `from` another is read against it: the difference of
+the means, its bootstrap CI (each rung's seeds resampled on their own) and a two-sided
+Mann–Whitney p; the change *costs* when p < 0.05 and the mean falls. Reads only plain files
+(numpy, scipy, matplotlib; never jax), as the experiment report.
 """
 
 from __future__ import annotations
@@ -50,8 +54,8 @@ def _final_episodes(run_dir: Path) -> int | None:
     return config.get("final_eval_episodes") or config.get("eval_episodes")
 
 
-def _finals(run_dir: Path) -> tuple[list[float], str]:
-    """(the seeds' final rewards, "" or why the run does not count)."""
+def _finals(run_dir: Path, column: str) -> tuple[list[float], str]:
+    """(the seeds' final numbers of `column`, "" or why the run does not count)."""
     try:
         summary = read_summary(run_dir)
     except UnreadableSummary as e:
@@ -60,154 +64,265 @@ def _finals(run_dir: Path) -> tuple[list[float], str]:
         return [], "not started or no summary.json"
     if not summary.get("complete"):
         return [], f"incomplete ({summary.get('status', 'running')})"
-    finals = [float("nan") if v is None else float(v) for v in summary["final_test_reward"]]
-    return finals, ""
+    values = summary.get(f"final_{column}")
+    if values is None:
+        return [], f"no final_{column} in summary.json"
+    return [float("nan") if v is None else float(v) for v in values], ""
 
 
 def share(finals, still: float, controller: float) -> np.ndarray:
-    """g per seed: 0 at standing still, 1 at the controller."""
+    """g per seed: 0 at standing still (the floor), 1 at the controller (the ceiling)."""
     gap = controller - still
     if not np.isfinite(gap) or gap == 0:
         return np.full(len(finals), np.nan)
     return (np.asarray(finals, float) - still) / gap
 
 
+def _row(finals: list[float], values: np.ndarray, key: str) -> dict:
+    finite = values[np.isfinite(values)]
+    ci = stats.bootstrap_ci(finite, np.mean, key=key) if finite.size else (float("nan"),) * 2
+    return {
+        "final": finals,
+        "mean": float(np.mean(finals)),
+        "std": float(np.std(finals)),
+        "value": values.tolist(),
+        "value_mean": float(np.mean(finite)) if finite.size else float("nan"),
+        "value_ci": list(ci),
+    }
+
+
+def _rung_algos(rung: dict, learners: list[str]) -> list[str]:
+    return [rung["algo"]] if rung.get("algo") else list(learners)
+
+
 def build_ladder_report(root) -> dict:
     """The ladder as a JSON-ready dict: per rung the references and, per learner, the final
-    rewards, g per seed, its mean and bootstrap CI; `missing` lists the runs left out and why."""
+    numbers, each seed's value, its mean and bootstrap CI; each rung against the one it comes
+    from (`comparisons`); `missing` lists the runs left out and why."""
     root = Path(root)
     ladder = read_ladder(root)
+    references = ladder.get("references", [STILL, CONTROLLER])  # spread's, before the field
+    column, label = ladder.get("metric", ["test_reward", "reward"])
     rungs, missing = [], []
     for rung in ladder["rungs"]:
         name = rung["name"]
         refs = {}
-        for ref in (STILL, CONTROLLER):
-            finals, why = _finals(root / name / ref)
+        for ref in references:
+            finals, why = _finals(root / name / ref, column)
             if why:
                 missing.append(f"{name}/{ref}: {why}")
             refs[ref] = float(np.mean(finals)) if finals else float("nan")
         learners = {}
-        for algo in ladder["learners"]:
-            finals, why = _finals(root / name / algo)
+        for algo in _rung_algos(rung, ladder["learners"]):
+            finals, why = _finals(root / name / algo, column)
             if why:
                 missing.append(f"{name}/{algo}: {why}")
                 continue
-            g = share(finals, refs[STILL], refs[CONTROLLER])
-            finite = g[np.isfinite(g)]
-            ci = (
-                stats.bootstrap_ci(finite, np.mean, key=f"{name}/{algo}")
-                if finite.size
-                else (float("nan"),) * 2
-            )
-            learners[algo] = {
-                "final": finals,
-                "mean": float(np.mean(finals)),
-                "std": float(np.std(finals)),
-                "g": g.tolist(),
-                "g_mean": float(np.mean(finite)) if finite.size else float("nan"),
-                "g_ci": list(ci),
-            }
-        episodes = {a: _final_episodes(root / name / a) for a in (STILL, *ladder["learners"])}
+            values = share(finals, *refs.values()) if refs else np.asarray(finals, float)
+            learners[algo] = _row(finals, values, f"{name}/{algo}")
+        runs = (*references, *_rung_algos(rung, ladder["learners"]))
+        episodes = {a: _final_episodes(root / name / a) for a in runs}
         rungs.append({**rung, "references": refs, "learners": learners, "episodes": episodes})
     target = ladder.get("target")
     return {
+        "env": ladder.get("env", "spread"),
         "preset": ladder.get("preset"),
         "seeds": ladder.get("seeds"),
         "sets": ladder.get("sets", []),
         "learners": list(ladder["learners"]),
+        "reference_names": list(references),
+        "measure": "g" if references else label,
         "target": target,
         "rungs": rungs,
+        "comparisons": _comparisons(rungs),
         "verdict": _verdict(rungs, target),
         "missing": missing,
     }
+
+
+def _comparisons(rungs: list[dict]) -> list[dict]:
+    """Each rung that comes `from` another against it, learner by learner (the same algorithm on
+    both; a rung of one learner against a parent of one learner whatever their algorithms)."""
+    by_name = {r["name"]: r for r in rungs}
+    out = []
+    for rung in rungs:
+        parent = by_name.get(rung.get("from") or "")
+        if parent is None:
+            continue
+        mine, theirs = rung["learners"], parent["learners"]
+        pairs = [(a, a) for a in mine if a in theirs]
+        if not pairs and len(mine) == 1 and len(theirs) == 1:
+            pairs = [(next(iter(mine)), next(iter(theirs)))]
+        for algo, parent_algo in pairs:
+            x = np.asarray(mine[algo]["value"], float)
+            y = np.asarray(theirs[parent_algo]["value"], float)
+            x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+            if not (x.size and y.size):
+                continue
+            key = f"{rung['name']}/{algo}-{parent['name']}/{parent_algo}"
+            delta = float(x.mean() - y.mean())
+            p = float(stats.pairwise_mann_whitney([x, y])[1][0, 1])
+            out.append(
+                {
+                    "rung": rung["name"],
+                    "algo": algo,
+                    "from": parent["name"],
+                    "from_algo": parent_algo,
+                    "delta": delta,
+                    "delta_ci": list(stats.bootstrap_diff_ci(x, y, key=key)),
+                    "p": p,
+                    "costs": bool(p < stats.ALPHA and delta < 0),
+                }
+            )
+    return out
 
 
 def _verdict(rungs: list[dict], target: dict | None) -> str:
     if not target:
         return ""
     algo, bar = target["algo"], target["g_at_least"]
-    below = [r["name"] for r in rungs if r["learners"].get(algo, {}).get("g_mean", -np.inf) < bar]
+    below = [
+        r["name"] for r in rungs if r["learners"].get(algo, {}).get("value_mean", -np.inf) < bar
+    ]
     if not below:
         return f"{display_name(algo)} reaches g >= {bar} on every rung: target met"
     return f"{display_name(algo)} is below g = {bar} on: {', '.join(below)}: target not met"
 
 
-def render_markdown(report: dict, figure: str | None) -> str:
-    learners = report["learners"]
+def _title(report: dict) -> str:
+    kind = "learnability ladder" if report["reference_names"] else "learner ladder"
+    return f"{report['env'].capitalize()} {kind}"
+
+
+def _intro(report: dict) -> str:
+    learners, refs = report["learners"], report["reference_names"]
     counts = {
-        a: {r["episodes"].get(a) for r in report["rungs"]} - {None} for a in (STILL, *learners)
+        a: {r["episodes"].get(a) for r in report["rungs"]} - {None} for a in (*refs, *learners)
     }
-    refs, runs = (", ".join(map(str, sorted(counts[a]))) or "?" for a in (STILL, learners[0]))
-    lines = [
-        "# Spread learnability ladder",
-        "",
+
+    def episodes(algos):
+        return ", ".join(map(str, sorted(set().union(*(counts[a] for a in algos))))) or "?"
+
+    text = (
         f"Preset `{report['preset']}`, seeds {report['seeds']}"
         + (f", `--set {' '.join(report['sets'])}`" if report.get("sets") else "")
-        + f". A seed's final number is the mean of {runs} greedy episodes after training (the "
-        f"references: {refs} per seed). "
-        "g = (R − R_still) / (R_ctrl − R_still): 0 is standing still, 1 the nearest-landmark "
-        "controller; the mean over seeds with a percentile-bootstrap 95 % CI (seeds resampled).",
+        + f". A seed's final number is the mean of {episodes(learners)} greedy episodes after "
+        "training"
+    )
+    if not refs:
+        return (
+            text + f"; the measure is that final {report['measure']}: the mean over seeds with "
+            "a percentile-bootstrap 95 % CI (seeds resampled)."
+        )
+    floor, ceiling = (display_name(a) for a in refs)
+    return (
+        text + f" (the references: {episodes(refs)} per seed). "
+        f"g = (R − R_floor) / (R_ceiling − R_floor): 0 is {floor.lower()}, 1 the {ceiling}; "
+        "the mean over seeds with a percentile-bootstrap 95 % CI (seeds resampled)."
+    )
+
+
+def _comparison_lines(report: dict) -> list[str]:
+    rows = report["comparisons"]
+    if not rows:
+        return []
+    m = report["measure"]
+    lines = [
         "",
+        f"Each rung against the rung it comes from: the change of the mean {m}, its bootstrap "
+        "95 % CI (each rung's seeds resampled on their own) and a two-sided Mann–Whitney p. "
+        "The rule, fixed before the runs: a change **costs** when p < 0.05 and the mean falls.",
+        "",
+        f"| rung | from | Δ mean {m} [95 % CI] | Mann–Whitney p | costs? |",
+        "| --- | --- | --- | --- | --- |",
     ]
+    for c in rows:
+        lo, hi = c["delta_ci"]
+        lines.append(
+            f"| `{c['rung']}` | `{c['from']}` | {c['delta']:+.2f} [{lo:+.2f}, {hi:+.2f}] | "
+            f"{c['p']:.3f} | {'**yes**' if c['costs'] else 'no'} |"
+        )
+    return lines
+
+
+def render_markdown(report: dict, figure: str | None) -> str:
+    learners, refs = report["learners"], report["reference_names"]
+    lines = [f"# {_title(report)}", "", _intro(report), ""]
     if report["verdict"]:
         lines += [f"**Pre-declared target:** {report['verdict']}.", ""]
-    head = "| rung | what it asks | stand still | controller | " + " | ".join(
-        f"{display_name(a)}: reward, g [95 % CI]" for a in learners
-    )
-    lines += [head + " |", "|" + " --- |" * (4 + len(learners))]
+    m = report["measure"]
+    cell = f"reward, {m} [95 % CI]" if refs else f"{m} [95 % CI]"
+    head = ["rung", "what it is", *(display_name(a) for a in refs)]
+    head += [f"{display_name(a)}: {cell}" for a in learners]
+    lines += ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in report["rungs"]:
-        cells = [
-            f"`{r['name']}`",
-            r["description"],
-            f"{r['references'][STILL]:.2f}",
-            f"{r['references'][CONTROLLER]:.2f}",
-        ]
+        cells = [f"`{r['name']}`", r["description"]]
+        cells += [f"{r['references'][a]:.2f}" for a in refs]
         for a in learners:
             row = r["learners"].get(a)
             if row is None:
                 cells.append("—")
                 continue
-            lo, hi = row["g_ci"]
-            g = f"**{row['g_mean']:.2f}** [{lo:.2f}, {hi:.2f}]"
-            cells.append(f"{row['mean']:.2f} ± {row['std']:.2f}, {g}")
+            lo, hi = row["value_ci"]
+            value = f"**{row['value_mean']:.2f}** [{lo:.2f}, {hi:.2f}]"
+            cells.append(f"{row['mean']:.2f} ± {row['std']:.2f}, {value}" if refs else value)
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "Per seed (final reward → g):", ""]
+    lines += _comparison_lines(report)
+    lines += ["", f"Per seed (final {'reward → g' if refs else m}):", ""]
     for r in report["rungs"]:
         for a, row in r["learners"].items():
-            seeds = ", ".join(f"{f:.2f} → {g:.2f}" for f, g in zip(row["final"], row["g"]))
+            if refs:
+                seeds = ", ".join(f"{f:.2f} → {g:.2f}" for f, g in zip(row["final"], row["value"]))
+            else:
+                seeds = ", ".join(f"{f:.3f}" for f in row["final"])
             lines.append(f"- `{r['name']}` {display_name(a)}: {seeds}")
     if figure:
-        lines += ["", f"![g per rung and learner]({figure})"]
+        lines += ["", f"![{m} per rung and learner]({figure})"]
     if report["missing"]:
         lines += ["", "Left out:", ""] + [f"- {m}" for m in report["missing"]]
     return "\n".join(lines) + "\n"
 
 
 def plot_ladder(report: dict, stem: Path) -> list[Path]:
-    """Grouped bars: g per rung (x) and learner (bars), the CI as error bars, g = 0 and 1 lines."""
+    """Grouped bars: each seed's value per rung (x) and learner (bars), the CI as error bars,
+    lines at 0 and 1 (g's floor and ceiling; Platform's return from nothing to the goal)."""
     from matplotlib.figure import Figure
 
     rungs, learners = report["rungs"], report["learners"]
     fig = Figure(figsize=(max(6.0, 1.6 * len(rungs)), 4.6), layout="constrained")
     ax = fig.subplots()
-    width = 0.8 / max(1, len(learners))
-    x = np.arange(len(rungs))
-    for i, algo in enumerate(learners):
-        rows = [r["learners"].get(algo) for r in rungs]
-        mean = np.array([row["g_mean"] if row else np.nan for row in rows])
-        lo = np.array([row["g_ci"][0] if row else np.nan for row in rows])
-        hi = np.array([row["g_ci"][1] if row else np.nan for row in rows])
-        err = np.stack([mean - lo, hi - mean])
-        pos = x - 0.4 + width * (i + 0.5)
-        ax.bar(pos, mean, width, yerr=err, capsize=3, color=f"C{i}", label=display_name(algo))
+    labelled = set()
+    for x, rung in enumerate(rungs):  # each rung's bars side by side, centred on its tick
+        present = [a for a in learners if a in rung["learners"]]
+        width = 0.8 / max(1, len(present))
+        for i, algo in enumerate(present):
+            row = rung["learners"][algo]
+            mean, (lo, hi) = row["value_mean"], row["value_ci"]
+            ax.bar(
+                x - 0.4 + width * (i + 0.5),
+                mean,
+                width,
+                yerr=[[mean - lo], [hi - mean]],
+                capsize=3,
+                color=f"C{learners.index(algo)}",
+                label=None if algo in labelled else display_name(algo),
+            )
+            labelled.add(algo)
     ax.axhline(0, color="k", lw=0.8)
     ax.axhline(1, color="k", lw=0.8, ls="--")
     target = report.get("target")
     if target:
         ax.axhline(target["g_at_least"], color="C3", lw=0.8, ls=":", label="target")
-    ax.set_xticks(x, [r["name"] for r in rungs])
-    ax.set_ylabel("g: 0 = stand still, 1 = controller")
-    ax.set_title("Spread learnability ladder (mean over seeds, bootstrap 95 % CI)")
+    ax.set_xticks(
+        range(len(rungs)), [r["name"] for r in rungs], rotation=20 if len(rungs) > 6 else 0
+    )
+    refs = report["reference_names"]
+    if refs:
+        floor, ceiling = (display_name(a).lower() for a in refs)
+        ax.set_ylabel(f"g: 0 = {floor}, 1 = {ceiling}")
+    else:
+        ax.set_ylabel(f"final {report['measure']}")
+    ax.set_title(f"{_title(report)} (mean over seeds, bootstrap 95 % CI)")
     fig.legend(loc="outside lower center", ncols=len(learners) + 1, fontsize=8, frameon=False)
     ax.grid(axis="y", alpha=0.3)
     stem = Path(stem)

@@ -202,3 +202,23 @@ def bootstrap_ci(
     tail = (1 - level) / 2 * 100
     lo, hi = np.percentile(values, [tail, 100 - tail])
     return float(lo), float(hi)
+
+
+def bootstrap_diff_ci(
+    x,
+    y,
+    *,
+    key: str = "",
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile-bootstrap CI of mean(x) − mean(y), each sample resampled on its own (two
+    independent sets of seeds), with the RNG seeded by (seed, crc32(key)) as bootstrap_ci."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
+    mx = x[rng.integers(0, x.size, size=(n_resamples, x.size))].mean(axis=1)
+    my = y[rng.integers(0, y.size, size=(n_resamples, y.size))].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    lo, hi = np.percentile(mx - my, [tail, 100 - tail])
+    return float(lo), float(hi)
