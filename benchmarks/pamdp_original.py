@@ -44,7 +44,9 @@ import sys
 import time
 from pathlib import Path
 
-ALGO = "original-mpdqn"  # pdgn_jax/report/runs.py: "MP-DQN (original code)"
+ALGO = "original-mpdqn"  # pdgn_jax/algorithms.py: "MP-DQN (original code)"
+# --algo: their agent class; the run's algo name ("original-pdqn": "P-DQN (original code)")
+AGENTS = {"mpdqn": ALGO, "pdqn": "original-pdqn"}
 # Ablations of their loop's two structural differences from ours (docs/pamdp-original.md): the
 # flag, the variant key, the algo suffix its runs are reported under
 VARIANTS = {
@@ -358,9 +360,11 @@ def evaluate(domain: Domain, agent, n: int) -> tuple[float, float]:
 # our run-directory format (docs/run-format.md), written without pdgn_jax
 
 
-def algo_name(variant: dict) -> str:
-    """original-mpdqn, or with a suffix per ablation (reported as an algorithm of its own)."""
-    return "-".join([ALGO, *(tag for key, tag in VARIANTS.values() if variant.get(key))])
+def algo_name(variant: dict, agent: str = "mpdqn") -> str:
+    """original-mpdqn (original-pdqn), or with a suffix per ablation (reported as an algorithm
+    of its own)."""
+    tags = (tag for key, tag in VARIANTS.values() if variant.get(key))
+    return "-".join([AGENTS[agent], *tags])
 
 
 def run_config(env: str, seeds: list[int], opts: dict, protocol: dict, variant: dict) -> dict:
@@ -370,7 +374,7 @@ def run_config(env: str, seeds: list[int], opts: dict, protocol: dict, variant: 
     return {
         "env": env,
         "env_overrides": {},
-        "algo": algo_name(variant),
+        "algo": algo_name(variant, o.get("_algo", "mpdqn")),
         "preset": "paper",
         "seeds": seeds,
         **protocol,
@@ -441,6 +445,8 @@ def train(args) -> int:
 
     torch.set_num_threads(1)
     opts = script_defaults(mpdqn, args.env)
+    if args.algo != "mpdqn":  # their PDQNAgent on the same script's defaults
+        opts["_algo"] = args.algo
     protocol = dict(PROTOCOL, episodes=args.episodes)
     if args.quick:
         protocol.update(eval_every=args.eval_every, eval_episodes=2, final_eval_episodes=5)
@@ -784,6 +790,12 @@ def main(argv=None) -> int:
         metavar="N",
         help="stop at the first checkpoint at or past episode N; the same command without it "
         "goes on to --episodes (breadth first over seeds)",
+    )
+    t.add_argument(
+        "--algo",
+        choices=AGENTS,
+        default="mpdqn",
+        help="their MultiPassPDQNAgent (MP-DQN, the run script's default) or PDQNAgent (P-DQN)",
     )
     t.add_argument("--quick", action="store_true", help="tiny evaluations (a smoke test)")
     for flag, (key, tag) in VARIANTS.items():

@@ -9,7 +9,12 @@ BESTER_ALGOS = ("bester-mpdqn", "bester-pdqn")
 # cycraig/MP-DQN's own code under the same protocol (benchmarks/pamdp_original.py writes its
 # runs; not trainable here): it gets the learner's settings so that the report's "changed from
 # the preset" column shows where its config.json departs from bester-mpdqn's
-ORIGINAL_ALGOS = ("original-mpdqn", "original-mpdqn-act-after", "original-mpdqn-tl-boot")
+ORIGINAL_ALGOS = (
+    "original-mpdqn",
+    "original-pdqn",
+    "original-mpdqn-act-after",
+    "original-mpdqn-tl-boot",
+)
 PUBLISHED = json.loads((Path(__file__).with_name("pamdp_published.json")).read_text())
 
 COMMON = {  # their run scripts' schedule, evaluation and exploration, on both domains

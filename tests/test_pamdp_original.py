@@ -133,3 +133,26 @@ def test_truncate_reports_both_sides_at_a_budget_both_reached(script, tmp_path, 
     assert "seed 0 has no evaluation at episode 14 yet" in capsys.readouterr().err
     assert script.main([*argv[:3], "7", *argv[4:]]) == 2
     assert "--at 7: must be a multiple of the run's eval_every (5)" in capsys.readouterr().err
+
+
+def test_their_pdqn_runs_under_its_own_name(script):
+    opts = dict(
+        initial_memory_threshold=500,
+        batch_size=128,
+        replay_memory_size=10_000,
+        gamma=0.9,
+        epsilon_final=0.01,
+        epsilon_steps=1000,
+        learning_rate_actor=1e-3,
+        learning_rate_actor_param=1e-4,
+        tau_actor=0.1,
+        tau_actor_param=0.001,
+        clip_grad=10.0,
+        layers=[128],
+    )
+    config = script.run_config("platform", [0], opts, script.PROTOCOL, {})
+    assert config["algo"] == "original-mpdqn"  # their run script's default agent
+    config = script.run_config("platform", [0], {**opts, "_algo": "pdqn"}, script.PROTOCOL, {})
+    assert config["algo"] == "original-pdqn"
+    assert script.algo_name({"act_after_update": True}, "pdqn") == "original-pdqn-act-after"
+    assert report.display_name("original-pdqn") == "P-DQN (original code)"
