@@ -4,7 +4,9 @@ stalls), one ingredient per rung, on the same domain protocol (experiments/beste
 one gradient step per env step, replay, batch 128, γ, ε) and the `ladder` preset's 5000 episodes.
 
 The main path changes one thing at a time, each rung on top of the one it comes `from`; the side
-rungs (from `bester`) split the last step, the parameter head, into its parts. The report reads
+rungs (from `bester`) split the last step, the parameter head, into its parts; the last three
+add the multi-pass critic (Bester's MP-DQN, which learns) to Bester's learner, to the paper's
+P-DQN, and then P-DGN's relation kernels and TRR. The report reads
 every rung against the rung it comes from: the change of the mean final return, its bootstrap
 CI, and a two-sided Mann–Whitney p; an ingredient *costs* when p < 0.05 and the mean falls (the
 rule, fixed before any run). Plain data, importable without JAX.
@@ -13,7 +15,7 @@ rule, fixed before any run). Plain data, importable without JAX.
 """
 
 ENV = "platform"
-LEARNERS = ("bester-pdqn", "pdqn")
+LEARNERS = ("bester-pdqn", "bester-mpdqn", "pdqn", "pdgn")
 REFERENCES = ()  # the measure is the return itself (0 = nothing, 1 = the goal reached)
 PRESET = "ladder"
 
@@ -89,4 +91,27 @@ RUNGS = {
         "set": {**_BESTER_ON_PDQN},
     },
 }
+# the critic: one pass over every kind's parameters (P-DQN) or one masked pass per kind (MP-DQN),
+# on Bester's learner and on the paper's
+RUNGS.update(
+    {
+        "mpdqn": {
+            "does": "Bester's MP-DQN, their recipe: + the multi-pass Q-network",
+            "from": "bester",
+            "algo": "bester-mpdqn",
+        },
+        "pdqn-multipass": {
+            "does": "the paper's P-DQN + the multi-pass critic",
+            "from": "pdqn",
+            "algo": "pdqn",
+            "set": {"multipass": True},
+        },
+        "pdgn-multipass": {
+            "does": "P-DGN (relation kernels over N = 1, TRR) + the multi-pass critic",
+            "from": "pdqn-multipass",
+            "algo": "pdgn",
+            "set": {"multipass": True},
+        },
+    }
+)
 TARGET = None  # no target on the ladder: it measures; the tuned preset carries the targets

@@ -184,6 +184,11 @@ def test_the_platform_plan_trains_each_rung_s_own_learner_with_its_settings():
     assert plan["no-pass-through"]["bester-pdqn"].param_init == ()
     assert bester.param_init != ()
     # asking for one learner keeps only its rungs
-    assert set(ladder_plan("platform", "ladder", learners=["pdqn"])) == {"pdqn", "pdqn-bester-opt"}
+    assert set(ladder_plan("platform", "ladder", learners=["pdqn"])) == {
+        "pdqn",
+        "pdqn-bester-opt",
+        "pdqn-multipass",
+    }
+    assert plan["pdgn-multipass"]["pdgn"].multipass and not plan["pdqn"]["pdqn"].multipass
     with pytest.raises(UserError, match="no ladder for env 'goal'; valid: spread, platform"):
         ladder_plan("goal", "ladder")
