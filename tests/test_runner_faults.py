@@ -80,7 +80,7 @@ def test_second_signal_aborts_and_leaves_a_valid_summary(
 
 def test_signals_after_the_last_chunk_started_leave_a_finished_run(capsys, monkeypatch, tmp_path):
     """A signal during the last chunk stops nothing (every episode gets done): the run is
-    finished, exit 0. Two more while the run closes its checkpoints cannot abort what is left
+    finished, exit 0, the signal noted in its summary. Two more while the run closes its checkpoints cannot abort what is left
     (before, the first made it "interrupted", exit 130, and the second escaped with no summary)."""
     real_chunk, real_close = Trainer.train_chunk, Checkpoints.close
     calls = []
@@ -104,7 +104,39 @@ def test_signals_after_the_last_chunk_started_leave_a_finished_run(capsys, monke
     assert main([*SMOKE, "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "finished" and summary["complete"], summary
-    assert "signal" not in summary and "aborted" not in capsys.readouterr().err
+    assert summary["signal"] == "SIGTERM"  # recorded: an experiment stops on it
+    assert "aborted" not in capsys.readouterr().err
+
+
+def test_a_signal_in_a_run_s_last_chunk_stops_the_experiment_after_it(
+    capsys, monkeypatch, tmp_path
+):
+    """The run it lands in finishes (every episode gets done); the experiment starts no other
+    run and exits as the signal says; the rerun skips the finished one and does the rest."""
+    real_chunk = Trainer.train_chunk
+    calls = []
+
+    def signal_in_the_last_chunk(self, state, n):
+        calls.append(n)
+        if len(calls) == 2:  # smoke: 6 episodes in chunks of 3
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+        return real_chunk(self, state, n)
+
+    monkeypatch.setattr(Trainer, "train_chunk", signal_in_the_last_chunk)
+    out = tmp_path / "exp"
+    argv = [
+        *("experiment", "--preset", "smoke", "--seeds", "2", "--no-progress", "--no-report"),
+        *("--out", str(out), "--algos", "random", "still"),
+    ]
+    assert main(argv) == 143
+    assert json.loads((out / "random" / "summary.json").read_text())["status"] == "finished"
+    assert not (out / "still").exists()
+    assert "experiment interrupted; rerun" in capsys.readouterr().out
+    monkeypatch.undo()
+    assert main(argv) == 0
+    assert "random: already finished" in capsys.readouterr().out
+    assert json.loads((out / "still" / "summary.json").read_text())["status"] == "finished"
 
 
 def test_the_signal_notice_does_not_reenter_stdout(capfd, monkeypatch):

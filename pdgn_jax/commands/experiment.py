@@ -88,7 +88,8 @@ def report_failed(failed: list[str]) -> int:
 def train_each(configs: dict, out: Path, seeds: list[int], args) -> tuple[list[str], dict | None]:
     """Train every (algo -> config) into out/<algo>/, skipping the finished runs and resuming the
     unfinished ones -> (the algorithms whose runs failed, the summary of an interrupted run or
-    None). A failed run does not stop the others; an interrupted one stops them all."""
+    None). A failed run does not stop the others; an interrupted one stops them all, and so
+    does a signal that came during a run's last chunk (that run finishes, no other starts)."""
     from pdgn_jax.config import same_run
     from pdgn_jax.driver.distributed import barrier
     from pdgn_jax.driver.rundir import hold
@@ -140,6 +141,9 @@ def train_each(configs: dict, out: Path, seeds: list[int], args) -> tuple[list[s
                 continue
         if summary["status"] == "interrupted":
             return failed, summary
+        if summary.get("signal"):  # it came during the run's last chunk: the run is finished,
+            # the user's stop still holds for the runs after it
+            return failed, {**summary, "status": "interrupted"}
     return failed, None
 
 

@@ -208,7 +208,9 @@ def _run(run: _Run, resume, progress, log, lanes) -> dict:
                 seeds,
                 status,
                 message,
-                signals.received if status == "interrupted" else None,
+                # a finished run keeps it too (a signal during its last chunk, which stops
+                # nothing): an experiment reads it and starts no other run
+                signals.received,
                 reason,
             )
         except Aborted:
