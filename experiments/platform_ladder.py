@@ -114,4 +114,21 @@ RUNGS.update(
         },
     }
 )
+# P-DGN on what the ladder found: the paper's learner with Bester's optimisation
+RUNGS.update(
+    {
+        "pdgn-bester-opt": {
+            "does": "P-DGN (relation kernels over N = 1, TRR) with Bester's optimisation",
+            "from": "pdqn-bester-opt",
+            "algo": "pdgn",
+            "set": {**_BESTER_ON_PDQN},
+        },
+        "pdgn-bester-opt-multipass": {
+            "does": "P-DGN with Bester's optimisation + the multi-pass critic",
+            "from": "pdgn-bester-opt",
+            "algo": "pdgn",
+            "set": {**_BESTER_ON_PDQN, "multipass": True},
+        },
+    }
+)
 TARGET = None  # no target on the ladder: it measures; the tuned preset carries the targets
