@@ -38,6 +38,10 @@ _BESTER_ON_PDQN = {
     "policy_hidden": (),
 }
 
+# the paper's optimisation on Bester's 128-wide networks
+_SMALL = {k: _BESTER_ON_PDQN[k] for k in ("critic_hidden", "encoder_hidden", "encoder_out")}
+_SMALL["policy_hidden"] = ()
+
 # name -> the rung: what changes, the rung it comes from, its algorithm and settings (`set`, as
 # --set; `env`, env settings). In order: the main path, then the side rungs.
 RUNGS = {
@@ -90,45 +94,50 @@ RUNGS = {
         "algo": "pdqn",
         "set": {**_BESTER_ON_PDQN},
     },
+    # the critic: one pass over every kind's parameters (P-DQN) or one masked pass per kind
+    # (MP-DQN), on Bester's learner and on the paper's
+    "mpdqn": {
+        "does": "Bester's MP-DQN, their recipe: + the multi-pass Q-network",
+        "from": "bester",
+        "algo": "bester-mpdqn",
+    },
+    "pdqn-multipass": {
+        "does": "the paper's P-DQN + the multi-pass critic",
+        "from": "pdqn",
+        "algo": "pdqn",
+        "set": {"multipass": True},
+    },
+    "pdgn-multipass": {
+        "does": "P-DGN (relation kernels over N = 1, TRR) + the multi-pass critic",
+        "from": "pdqn-multipass",
+        "algo": "pdgn",
+        "set": {"multipass": True},
+    },
+    # the paper's learners on the paper's optimisation with Bester's 128-wide networks, and on
+    # Bester's optimisation
+    "pdqn-small": {
+        "does": "the paper's P-DQN (head, step sizes, decay, τ) on 128-wide networks",
+        "from": "tau",
+        "algo": "pdqn",
+        "set": {**_SMALL},
+    },
+    "pdgn-small": {
+        "does": "P-DGN (relation kernels over N = 1, TRR) on 128-wide networks",
+        "from": "pdqn-small",
+        "algo": "pdgn",
+        "set": {**_SMALL},
+    },
+    "pdgn-bester-opt": {
+        "does": "P-DGN (relation kernels over N = 1, TRR) with Bester's optimisation",
+        "from": "pdqn-bester-opt",
+        "algo": "pdgn",
+        "set": {**_BESTER_ON_PDQN},
+    },
+    "pdgn-bester-opt-multipass": {
+        "does": "P-DGN with Bester's optimisation + the multi-pass critic",
+        "from": "pdgn-bester-opt",
+        "algo": "pdgn",
+        "set": {**_BESTER_ON_PDQN, "multipass": True},
+    },
 }
-# the critic: one pass over every kind's parameters (P-DQN) or one masked pass per kind (MP-DQN),
-# on Bester's learner and on the paper's
-RUNGS.update(
-    {
-        "mpdqn": {
-            "does": "Bester's MP-DQN, their recipe: + the multi-pass Q-network",
-            "from": "bester",
-            "algo": "bester-mpdqn",
-        },
-        "pdqn-multipass": {
-            "does": "the paper's P-DQN + the multi-pass critic",
-            "from": "pdqn",
-            "algo": "pdqn",
-            "set": {"multipass": True},
-        },
-        "pdgn-multipass": {
-            "does": "P-DGN (relation kernels over N = 1, TRR) + the multi-pass critic",
-            "from": "pdqn-multipass",
-            "algo": "pdgn",
-            "set": {"multipass": True},
-        },
-    }
-)
-# P-DGN on what the ladder found: the paper's learner with Bester's optimisation
-RUNGS.update(
-    {
-        "pdgn-bester-opt": {
-            "does": "P-DGN (relation kernels over N = 1, TRR) with Bester's optimisation",
-            "from": "pdqn-bester-opt",
-            "algo": "pdgn",
-            "set": {**_BESTER_ON_PDQN},
-        },
-        "pdgn-bester-opt-multipass": {
-            "does": "P-DGN with Bester's optimisation + the multi-pass critic",
-            "from": "pdgn-bester-opt",
-            "algo": "pdgn",
-            "set": {**_BESTER_ON_PDQN, "multipass": True},
-        },
-    }
-)
 TARGET = None  # no target on the ladder: it measures; the tuned preset carries the targets
