@@ -188,6 +188,7 @@ def test_the_platform_plan_trains_each_rung_s_own_learner_with_its_settings():
         "pdqn",
         "pdqn-bester-opt",
         "pdqn-multipass",
+        "pdqn-small",
     }
     assert plan["pdgn-multipass"]["pdgn"].multipass and not plan["pdqn"]["pdqn"].multipass
     with pytest.raises(UserError, match="no ladder for env 'goal'; valid: spread, platform"):
