@@ -41,10 +41,29 @@ LEARNER = {  # their agents' optimisation, on both domains
 }
 
 
+# The P-DGN paper's learners on these domains, what the learner ladder found
+# (experiments/platform_ladder.py, docs/diagnosis-pamdp.md): everything of theirs (Gaussian head,
+# step sizes and their Robbins–Monro decay, τ, TRR, relation kernels, P-DQN's one-pass critic)
+# but Table 4's widths, which stop learning on Platform; the networks are Bester's widths
+# instead: the critic one hidden layer, the actor obs → encoder → head.
+TUNED_ALGOS = ("pdgn", "pdgn-r", "pdqn")
+
+
+def tuned_learner(learner: dict) -> dict:
+    width = learner["policy_hidden"][0]
+    return {
+        "critic_hidden": learner["critic_hidden"],
+        "encoder_hidden": (),
+        "encoder_out": width,
+        "policy_hidden": (),
+    }
+
+
 def presets(domain: dict, learner: dict) -> dict:
     """paper (their protocol: COMMON + the domain's settings; Bester's agents get their learner,
     the P-DGN paper's `pdqn` and `pdgn` keep their own), quick (a first look), ladder (the
-    learner ladder's 5000 episodes) and smoke (tests)."""
+    learner ladder's 5000 episodes), tuned (paper with the ladder's recipe for the paper's
+    learners) and smoke (tests)."""
     bester = {**LEARNER, **learner}
     paper = {
         **COMMON,
@@ -65,6 +84,14 @@ def presets(domain: dict, learner: dict) -> dict:
         "quick": quick,
         # the learner ladder's budget (experiments/<env>_ladder.py): where MP-DQN has learned
         "ladder": {**quick, "episodes": 5000},
+        # their protocol with the paper's learners on the ladder's recipe (TUNED_ALGOS)
+        "tuned": {
+            **paper,
+            "algo_overrides": {
+                **paper["algo_overrides"],
+                **{a: tuned_learner(learner) for a in TUNED_ALGOS},
+            },
+        },
         "smoke": {
             **paper,
             "episodes": 6,

@@ -112,3 +112,26 @@ def test_spread_paper_preset_is_table_4_whatever_the_tuned_one_does(algo):
     assert (c.n_heads, c.encoder_hidden, c.encoder_out, c.conv_hidden) == (8, (32,), 64, 64)
     assert (c.policy_hidden, c.critic_hidden) == ((1024, 256), (256, 128, 256))
     assert not c.multipass and c.lr_schedule == "robbins_monro" and c.env_overrides == ()
+
+
+@pytest.mark.parametrize("env", ["platform", "goal"])
+def test_pamdp_tuned_preset_changes_only_the_widths_of_the_paper_learners(env):
+    """The tuned preset is the paper preset with Bester's widths on pdgn / pdgn-r / pdqn (the
+    learner ladder's pdgn-small rung, experiments/platform_ladder.py); everything else of theirs
+    and of the paper's stays, and Bester's agents are untouched."""
+    widths = ("critic_hidden", "encoder_hidden", "encoder_out", "policy_hidden")
+    for algo in ("pdgn", "pdgn-r", "pdqn", "bester-mpdqn"):
+        paper, tuned = resolve(env, algo, "paper"), resolve(env, algo, "tuned")
+        changed = {
+            k for k in paper.to_json() if getattr(paper, k) != getattr(tuned, k) and k != "preset"
+        }
+        assert changed == (set() if algo == "bester-mpdqn" else set(widths)), (algo, changed)
+    tuned = resolve(env, "pdgn", "tuned")
+    bester = resolve(env, "bester-mpdqn", "paper")
+    assert tuned.critic_hidden == bester.critic_hidden and tuned.policy_hidden == ()
+    assert tuned.encoder_out == bester.policy_hidden[0] and tuned.encoder_hidden == ()
+    if env == "platform":
+        from experiments.platform_ladder import RUNGS
+
+        rung = resolve(env, "pdgn", "ladder", dict(RUNGS["pdgn-small"]["set"]))
+        assert all(getattr(rung, k) == getattr(tuned, k) for k in widths)

@@ -80,8 +80,9 @@ def test_second_signal_aborts_and_leaves_a_valid_summary(
 
 def test_signals_after_the_last_chunk_started_leave_a_finished_run(capsys, monkeypatch, tmp_path):
     """A signal during the last chunk stops nothing (every episode gets done): the run is
-    finished, exit 0, the signal noted in its summary. Two more while the run closes its checkpoints cannot abort what is left
-    (before, the first made it "interrupted", exit 130, and the second escaped with no summary)."""
+    finished, exit 0, the signal noted in its summary. Two more while the run closes its
+    checkpoints cannot abort what is left (before, the first made it "interrupted", exit 130,
+    and the second escaped with no summary)."""
     real_chunk, real_close = Trainer.train_chunk, Checkpoints.close
     calls = []
 
