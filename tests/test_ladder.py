@@ -70,6 +70,7 @@ def test_report_files_and_the_report_command(tmp_path, capsys):
     assert "| `easy` | one agent | -20.00 | -10.00 | -12.67 ± 1.70, **0.73** [" in text
     assert "- `hard` DQN: -22.00 → 0.50, -28.00 → 0.00, -16.00 → 1.00" in text
     assert (tmp_path / "out" / "figures" / "ladder.png").stat().st_size > 10_000
+    assert (tmp_path / "out" / "figures" / "ladder_curves.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "out" / "ladder_report.json").read_text())
     assert saved["rungs"][0]["learners"]["pdgn"]["value"] == pytest.approx([0.5, 0.8, 0.9])
     assert make_ladder_report(root) == 0 and (root / "ladder_report.md").is_file()

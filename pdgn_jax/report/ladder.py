@@ -132,6 +132,7 @@ def build_ladder_report(root) -> dict:
         "learners": list(ladder["learners"]),
         "reference_names": list(references),
         "measure": "g" if references else label,
+        "metric": column,
         "target": target,
         "rungs": rungs,
         "comparisons": _comparisons(rungs),
@@ -277,7 +278,8 @@ def render_markdown(report: dict, figure: str | None) -> str:
                 seeds = ", ".join(f"{f:.3f}" for f in row["final"])
             lines.append(f"- `{r['name']}` {display_name(a)}: {seeds}")
     if figure:
-        lines += ["", f"![{m} per rung and learner]({figure})"]
+        curves = figure.replace("ladder.png", "ladder_curves.png")
+        lines += ["", f"![{m} per rung and learner]({figure})", "", f"![learning curves]({curves})"]
     if report["missing"]:
         lines += ["", "Left out:", ""] + [f"- {m}" for m in report["missing"]]
     return "\n".join(lines) + "\n"
@@ -333,12 +335,53 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
     return paths
 
 
+def plot_ladder_curves(root, report: dict, stem: Path) -> list[Path]:
+    """The greedy evaluations of every rung's learner(s) over training: one line per rung and
+    learner, the mean over seeds (bands would hide each other; each rung's own report,
+    `pdgn report DIR/<rung>`, draws them)."""
+    from matplotlib.figure import Figure
+
+    from pdgn_jax.report.plots import curve_band
+    from pdgn_jax.report.runs import load_run
+
+    fig = Figure(figsize=(10, 5.6), layout="constrained")
+    ax = fig.subplots()
+    styles = ("-", "--", ":", "-.")
+    i = 0
+    for rung in report["rungs"]:
+        for algo in rung["learners"]:
+            run = load_run(Path(root) / rung["name"] / algo, report["metric"])
+            band = curve_band(list(run.test.values()))
+            ax.plot(
+                band.episodes,
+                band.mean,
+                color=f"C{i % 10}",
+                ls=styles[(i // 10) % len(styles)],
+                lw=1.5,
+                label=f"{rung['name']}: {display_name(algo)}",
+            )
+            i += 1
+    ax.set_xlabel("Episode")
+    ax.set_ylabel(f"greedy {report['measure']}, mean over seeds")
+    ax.set_title(f"{_title(report)}: evaluations during training")
+    ax.grid(alpha=0.3)
+    fig.legend(loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=150)
+    fig.savefig(paths[1])
+    return paths
+
+
 def make_ladder_report(root, out=None) -> int:
-    """Write ladder_report.{md,json} and figures/ladder.{png,svg} into `out` (default: root)."""
+    """Write ladder_report.{md,json}, figures/ladder.{png,svg} and the learning curves
+    figures/ladder_curves.{png,svg} into `out` (default: root)."""
     out = Path(out or root)
     report = build_ladder_report(root)
     out.mkdir(parents=True, exist_ok=True)
     plot_ladder(report, out / "figures" / "ladder")
+    plot_ladder_curves(root, report, out / "figures" / "ladder_curves")
     (out / "ladder_report.json").write_text(json.dumps(report, indent=1, allow_nan=True) + "\n")
     (out / "ladder_report.md").write_text(render_markdown(report, "figures/ladder.png"))
     print(f"pdgn: ladder report: {out / 'ladder_report.md'}")
