@@ -6,7 +6,8 @@ episodes, one gradient step per env step after 128 transitions, rewards scaled b
 learning, then 1000 greedy evaluation episodes per seed; the number reported is P(goal), the
 share of those episodes that score (their P(S): return == 50). `quick` is a first look, `smoke`
 seconds for tests (experiments/bester_protocol.py). `pdqn` and `pdgn` are the P-DGN paper's
-learners on the same domain protocol (see experiments/platform.py).
+learners on the same domain protocol (see experiments/platform.py), and `ladder` and `tuned`
+are Platform's (docs/diagnosis-pamdp.md).
 """
 
 from experiments.bester_protocol import presets, published_table

@@ -7,7 +7,9 @@ seconds for tests (experiments/bester_protocol.py). Their agents are `bester-mpd
 published 0.987) and `bester-pdqn` (P-DQN); `pdqn` and `pdgn` are the P-DGN paper's learners
 (Gaussian parameter head, Table 4 networks, step sizes and τ) on the same domain protocol
 (episodes, update schedule, replay, batch, γ, ε), so a difference between the two P-DQNs is a
-difference of the learner.
+difference of the learner. `ladder` (5000 episodes) is the learner ladder's budget
+(experiments/platform_ladder.py); `tuned` gives the paper's learners Bester's widths, what that
+ladder found (docs/diagnosis-pamdp.md).
 """
 
 from experiments.bester_protocol import presets, published_table

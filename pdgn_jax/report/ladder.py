@@ -290,6 +290,8 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
     lines at 0 and 1 (g's floor and ceiling; Platform's return from nothing to the goal)."""
     from matplotlib.figure import Figure
 
+    from pdgn_jax.report.plots import save_figure
+
     rungs, learners = report["rungs"], report["learners"]
     fig = Figure(figsize=(max(6.0, 1.6 * len(rungs)), 4.6), layout="constrained")
     ax = fig.subplots()
@@ -327,12 +329,7 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
     ax.set_title(f"{_title(report)} (mean over seeds, bootstrap 95 % CI)")
     fig.legend(loc="outside lower center", ncols=len(learners) + 1, fontsize=8, frameon=False)
     ax.grid(axis="y", alpha=0.3)
-    stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(paths[0], dpi=150)
-    fig.savefig(paths[1])
-    return paths
+    return save_figure(fig, stem)
 
 
 def plot_ladder_curves(root, report: dict, stem: Path) -> list[Path]:
@@ -341,7 +338,7 @@ def plot_ladder_curves(root, report: dict, stem: Path) -> list[Path]:
     `pdgn report DIR/<rung>`, draws them)."""
     from matplotlib.figure import Figure
 
-    from pdgn_jax.report.plots import curve_band
+    from pdgn_jax.report.plots import curve_band, save_figure
     from pdgn_jax.report.runs import load_run
 
     fig = Figure(figsize=(10, 5.6), layout="constrained")
@@ -366,12 +363,7 @@ def plot_ladder_curves(root, report: dict, stem: Path) -> list[Path]:
     ax.set_title(f"{_title(report)}: evaluations during training")
     ax.grid(alpha=0.3)
     fig.legend(loc="outside lower center", ncols=3, fontsize=8, frameon=False)
-    stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(paths[0], dpi=150)
-    fig.savefig(paths[1])
-    return paths
+    return save_figure(fig, stem)
 
 
 def make_ladder_report(root, out=None) -> int:

@@ -111,7 +111,13 @@ def plot_learning_curves(
         frameon=False,
     )
     fig.suptitle(title)
+    return save_figure(fig, stem)
+
+
+def save_figure(fig, stem) -> list[Path]:
+    """stem.png (dpi 150) and stem.svg, the folder made if needed; returns the two paths."""
     stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
     fig.savefig(paths[0], dpi=150)
     fig.savefig(paths[1])

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pdgn_jax.report.plots import save_figure
+
 
 def is_number(v) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
@@ -131,8 +133,4 @@ def plot_sweep(report: dict, stem: Path) -> list[Path]:
         f"Sweep: {report['env']}, {report['algo']} (preset {report['preset']}), "
         f"{len(report.get('seeds') or [])} seeds"
     )
-    stem = Path(stem)
-    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(paths[0], dpi=150)
-    fig.savefig(paths[1])
-    return paths
+    return save_figure(fig, stem)
