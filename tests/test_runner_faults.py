@@ -112,32 +112,36 @@ def test_signals_after_the_last_chunk_started_leave_a_finished_run(capsys, monke
 def test_a_signal_in_a_run_s_last_chunk_stops_the_experiment_after_it(
     capsys, monkeypatch, tmp_path
 ):
-    """The run it lands in finishes (every episode gets done); the experiment starts no other
-    run and exits as the signal says; the rerun skips the finished one and does the rest."""
-    real_chunk = Trainer.train_chunk
-    calls = []
+    """The run it lands in finished (the test above: its summary notes the signal); the
+    experiment starts no other run and exits as the signal says; the rerun skips the finished
+    one and does the rest. The runs are stood in for (no compile): what is tested is the loop."""
+    trained = []
 
-    def signal_in_the_last_chunk(self, state, n):
-        calls.append(n)
-        if len(calls) == 2:  # smoke: 6 episodes in chunks of 3
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(0.05)
-        return real_chunk(self, state, n)
+    def finished_with_a_late_signal(config, seeds, run_dir, **kwargs):
+        trained.append(config.algo)
+        summary = {
+            **dict(env=config.env, algo=config.algo, preset=config.preset, seeds=list(seeds)),
+            **dict(episodes_total=config.episodes, episodes_done=config.episodes),
+            **dict(complete=True, status="finished", final_eval_episode=config.episodes - 1),
+            "final_test_reward": [0.0] * len(seeds),
+        }
+        if len(trained) == 1:
+            summary["signal"] = "SIGTERM"  # what run_training notes (the test above)
+        write_atomic(run_dir / "summary.json", json.dumps(summary))
+        return summary
 
-    monkeypatch.setattr(Trainer, "train_chunk", signal_in_the_last_chunk)
+    monkeypatch.setattr(runner, "run_training", finished_with_a_late_signal)
     out = tmp_path / "exp"
     argv = [
         *("experiment", "--preset", "smoke", "--seeds", "2", "--no-progress", "--no-report"),
         *("--out", str(out), "--algos", "random", "still"),
     ]
     assert main(argv) == 143
-    assert json.loads((out / "random" / "summary.json").read_text())["status"] == "finished"
-    assert not (out / "still").exists()
+    assert trained == ["random"] and not (out / "still").exists()
     assert "experiment interrupted; rerun" in capsys.readouterr().out
-    monkeypatch.undo()
     assert main(argv) == 0
+    assert trained == ["random", "still"]
     assert "random: already finished" in capsys.readouterr().out
-    assert json.loads((out / "still" / "summary.json").read_text())["status"] == "finished"
 
 
 def test_the_signal_notice_does_not_reenter_stdout(capfd, monkeypatch):
