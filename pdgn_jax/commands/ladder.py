@@ -118,7 +118,7 @@ def _record(env: str, out: Path, preset: str, seeds, sets, rungs, learners) -> N
     if is_ladder(out):
         old = read_ladder(out)
         for key, value in same.items():
-            if old.get(key, "spread" if key == "env" else None) != value:
+            if old.get(key) != value:
                 raise UserError(
                     f"{out} holds a ladder with {key} {old.get(key)!r}, not {value!r}; "
                     "use another --out"

@@ -29,6 +29,8 @@ from pdgn_jax.report.runs import ReportError, UnreadableSummary, display_name, r
 
 LADDER_FILE = "ladder.json"
 STILL, CONTROLLER = "still", "nearest-landmark"
+# what a ladder.json from before these fields meant
+LEGACY = {"env": "spread", "references": [STILL, CONTROLLER], "metric": ["test_reward", "reward"]}
 
 
 def is_ladder(root) -> bool:
@@ -42,7 +44,8 @@ def read_ladder(root) -> dict:
         raise ReportError(f"{Path(root) / LADDER_FILE} unreadable ({e})") from None
     if not isinstance(ladder, dict) or not isinstance(ladder.get("rungs"), list):
         raise ReportError(f"{Path(root) / LADDER_FILE} has no list of rungs")
-    return ladder
+    # written before Platform's ladder: spread's, with its two references and the reward
+    return {**LEGACY, **ladder}
 
 
 def _final_episodes(run_dir: Path) -> int | None:
@@ -101,8 +104,8 @@ def build_ladder_report(root) -> dict:
     from (`comparisons`); `missing` lists the runs left out and why."""
     root = Path(root)
     ladder = read_ladder(root)
-    references = ladder.get("references", [STILL, CONTROLLER])  # spread's, before the field
-    column, label = ladder.get("metric", ["test_reward", "reward"])
+    references = ladder["references"]
+    column, label = ladder["metric"]
     rungs, missing = [], []
     for rung in ladder["rungs"]:
         name = rung["name"]
@@ -125,7 +128,7 @@ def build_ladder_report(root) -> dict:
         rungs.append({**rung, "references": refs, "learners": learners, "episodes": episodes})
     target = ladder.get("target")
     return {
-        "env": ladder.get("env", "spread"),
+        "env": ladder["env"],
         "preset": ladder.get("preset"),
         "seeds": ladder.get("seeds"),
         "sets": ladder.get("sets", []),
@@ -246,7 +249,7 @@ def _comparison_lines(report: dict) -> list[str]:
     return lines
 
 
-def render_markdown(report: dict, figure: str | None) -> str:
+def render_markdown(report: dict, figure: str | None, curves: str | None = None) -> str:
     learners, refs = report["learners"], report["reference_names"]
     lines = [f"# {_title(report)}", "", _intro(report), ""]
     if report["verdict"]:
@@ -278,8 +281,9 @@ def render_markdown(report: dict, figure: str | None) -> str:
                 seeds = ", ".join(f"{f:.3f}" for f in row["final"])
             lines.append(f"- `{r['name']}` {display_name(a)}: {seeds}")
     if figure:
-        curves = figure.replace("ladder.png", "ladder_curves.png")
-        lines += ["", f"![{m} per rung and learner]({figure})", "", f"![learning curves]({curves})"]
+        lines += ["", f"![{m} per rung and learner]({figure})"]
+    if curves:
+        lines += ["", f"![learning curves]({curves})"]
     if report["missing"]:
         lines += ["", "Left out:", ""] + [f"- {m}" for m in report["missing"]]
     return "\n".join(lines) + "\n"
@@ -375,7 +379,9 @@ def make_ladder_report(root, out=None) -> int:
     plot_ladder(report, out / "figures" / "ladder")
     plot_ladder_curves(root, report, out / "figures" / "ladder_curves")
     (out / "ladder_report.json").write_text(json.dumps(report, indent=1, allow_nan=True) + "\n")
-    (out / "ladder_report.md").write_text(render_markdown(report, "figures/ladder.png"))
+    (out / "ladder_report.md").write_text(
+        render_markdown(report, "figures/ladder.png", "figures/ladder_curves.png")
+    )
     print(f"pdgn: ladder report: {out / 'ladder_report.md'}")
     for line in report["missing"]:
         print(f"pdgn: left out: {line}")

@@ -198,7 +198,10 @@ def bootstrap_ci(
     x = np.asarray(x, dtype=float)
     rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
     samples = x[rng.integers(0, x.size, size=(n_resamples, x.size))]
-    values = statistic(samples, axis=1)
+    return _percentile_ci(statistic(samples, axis=1), level)
+
+
+def _percentile_ci(values: np.ndarray, level: float) -> tuple[float, float]:
     tail = (1 - level) / 2 * 100
     lo, hi = np.percentile(values, [tail, 100 - tail])
     return float(lo), float(hi)
@@ -219,6 +222,4 @@ def bootstrap_diff_ci(
     rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
     mx = x[rng.integers(0, x.size, size=(n_resamples, x.size))].mean(axis=1)
     my = y[rng.integers(0, y.size, size=(n_resamples, y.size))].mean(axis=1)
-    tail = (1 - level) / 2 * 100
-    lo, hi = np.percentile(mx - my, [tail, 100 - tail])
-    return float(lo), float(hi)
+    return _percentile_ci(mx - my, level)
