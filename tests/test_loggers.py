@@ -72,6 +72,9 @@ def by_seed(rows: list[dict], seed: int) -> dict[str, dict[int, float]]:
     return out
 
 
+# ~45 s (W&B offline start-up): slow suite; test_a_resumed_run_logs_each_episode_once keeps
+# the loggers in the default one
+@pytest.mark.slow
 def test_tensorboard_and_wandb_get_every_row_of_every_seed(tmp_path, monkeypatch):
     monkeypatch.delenv("WANDB_MODE", raising=False)  # offline is the default
     out = tmp_path / "run"

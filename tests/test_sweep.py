@@ -154,6 +154,8 @@ def test_a_sweep_point_is_bitwise_the_same_run_trained_alone(tmp_path, capsys):
     assert "holds another sweep" in capsys.readouterr().err
 
 
+# ~63 s of two whole-program compiles: slow suite (the default suite's 10-minute budget)
+@pytest.mark.slow
 def test_two_programs_split_into_their_own_points_and_a_diverged_point_fails_alone(tmp_path):
     """Four points, two programs (critic widths), one seed each: in each program the second
     point's critic step size (1e30) diverges. Each point's rows are its own lane's of its own
