@@ -86,9 +86,12 @@ class TrainConfig:
     multipass: bool = False  # MP-DQN critic (one masked pass per kind)
     dqn_bins: int = 5  # DQN: parameter values per kind that has a parameter
 
-    # Bester et al.'s agents (bester-pdqn, bester-mpdqn) only; their Q-network is critic_hidden
+    # Bester et al.'s agents (bester-pdqn, bester-mpdqn); their Q-network is critic_hidden
     # wide, their parameter network policy_hidden, lr_critic / lr_actor their step sizes.
-    # The frozen pass-through layer x += W·s + b, in the parameter network's [−1, 1] units:
+    # The frozen pass-through layer x += W·s + b, in the parameter network's [−1, 1] units
+    # (learner/pass_through.py). The paper's Gaussian head (pdgn, pdgn-r, pdqn) takes it too,
+    # off by default: given either, its mode starts at W·s + b and its mean's output kernel is
+    # drawn N(0, param_out_init_std²) instead of Kaiming.
     param_init: tuple[float, ...] = ()  # b, one number per parameter column (P); () = zeros
     param_init_weights: tuple[tuple[float, ...], ...] = ()  # W f[P][obs_dim]; () = zeros
     param_out_init_std: float = 1e-4  # output-layer kernel ~ N(0, std²); 0 = zeros, as theirs

@@ -192,5 +192,28 @@ def test_the_platform_plan_trains_each_rung_s_own_learner_with_its_settings():
         "pdqn-small",
     }
     assert plan["pdgn-multipass"]["pdgn"].multipass and not plan["pdqn"]["pdqn"].multipass
-    with pytest.raises(UserError, match="no ladder for env 'goal'; valid: spread, platform"):
-        ladder_plan("goal", "ladder")
+    with pytest.raises(UserError, match="no ladder for env 'probe'; valid: spread, platform, goal"):
+        ladder_plan("probe", "ladder")
+
+
+def test_the_goal_plan_puts_bester_s_goal_recipe_and_pass_through_on_the_paper_s_head():
+    plan = ladder_plan("goal", "quick")
+    bester = plan["bester"]["bester-pdqn"]
+    assert (bester.lr_critic, bester.lr_actor, bester.episodes) == (1e-3, 1e-5, 3000)
+    assert len(bester.param_init_weights) == 4 and bester.param_init[2] > 0.85
+    assert plan["no-pass-through"]["bester-pdqn"].param_init_weights == ()
+    opt = plan["pdqn-bester-opt"]["pdqn"]
+    assert (opt.lr_actor, opt.lr_schedule, opt.tau, opt.max_grad_norm) == (
+        1e-5,
+        "constant",
+        0.1,
+        1.0,
+    )
+    assert opt.param_init == () and opt.critic_hidden == (256,) and opt.encoder_out == 256
+    wide = plan["pdqn-wide-pass-through"]["pdqn"]
+    assert (wide.lr_actor, wide.lr_schedule, wide.tau) == (1e-3, "robbins_monro", 0.01)
+    assert (wide.param_init, wide.param_init_weights) == (
+        bester.param_init,
+        bester.param_init_weights,
+    )
+    assert wide.param_out_init_std == 1e-5

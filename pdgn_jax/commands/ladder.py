@@ -22,7 +22,7 @@ from pathlib import Path
 from pdgn_jax.commands import add_log_argument, add_run_arguments, exit_code, seed_list
 from pdgn_jax.errors import UserError
 
-LADDERS = ("spread", "platform")  # the envs with an experiments/<env>_ladder.py
+LADDERS = ("spread", "platform", "goal")  # the envs with an experiments/<env>_ladder.py
 
 
 def add_arguments(parser) -> None:

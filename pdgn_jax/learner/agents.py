@@ -37,7 +37,8 @@ from pdgn_jax.learner.losses import (
     td_target,
     trr_loss,
 )
-from pdgn_jax.learner.networks import Actor, Critic, QNetwork, neighbourhood, policy
+from pdgn_jax.learner.networks import Actor, Critic, QNetwork, kaiming, neighbourhood, policy
+from pdgn_jax.learner.pass_through import configured, pass_through, squashed_offset
 from pdgn_jax.learner.replay import Transition
 from pdgn_jax.learner.schedules import optimizer, soft_update, step_sizes
 
@@ -62,6 +63,12 @@ class ParamAgent:
         self.num_kinds = env.num_kinds
         self.low = jnp.asarray(env.param_low, jnp.float32)
         self.high = jnp.asarray(env.param_high, jnp.float32)
+        # A pass-through (param_init, param_init_weights; off by default, the paper has none)
+        # starts the head's mode at the domain's initial parameters: atanh(W·s + b) is added to
+        # the mean, whose own output layer then starts near zero, N(0, param_out_init_std²).
+        self.pass_through = pass_through(config, env) if configured(config) else None
+        small = config.param_out_init_std
+        mean_init = kaiming if self.pass_through is None else jax.nn.initializers.normal(small)
         self.actor = Actor(
             num_params=env.param_dim,
             encoder_hidden=config.encoder_hidden,
@@ -72,6 +79,7 @@ class ParamAgent:
             policy_hidden=config.policy_hidden,
             log_std_min=config.log_std_min,
             log_std_max=config.log_std_max,
+            mean_init=mean_init,
         )
         param_kind = tuple(int(k) for k in env.param_kind)
         self.critic = Critic(env.num_kinds, config.critic_hidden, config.multipass, param_kind)
@@ -113,6 +121,8 @@ class ParamAgent:
         One graph takes one key; a batch of graphs f[B, N, obs_dim] takes keys u32[B, 2], one
         per graph (the networks run on the whole batch, the draws stay per graph)."""
         mean, log_std, attention = self.actor.apply(actor_params, obs, neighbors, mask)
+        if self.pass_through is not None:
+            mean = mean + squashed_offset(obs, *self.pass_through)
         if key is None:
             return policy(mean, log_std, self.low, self.high)[1].forward(mean), attention
 

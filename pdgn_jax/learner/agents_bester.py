@@ -22,11 +22,11 @@ import optax
 from flax import struct
 
 from envs_jax import HybridAction
-from envs_jax.core import ConfigError
 from pdgn_jax.config import TrainConfig
 from pdgn_jax.learner.exploration import epsilon_greedy
 from pdgn_jax.learner.losses import actor_objective, critic_loss, loss_row, td_target
 from pdgn_jax.learner.networks import MLP, Critic
+from pdgn_jax.learner.pass_through import pass_through
 from pdgn_jax.learner.replay import Transition
 from pdgn_jax.learner.schedules import optimizer, soft_update, step_sizes
 
@@ -66,19 +66,10 @@ class BesterAgent:
 
     def __init__(self, config: TrainConfig, env):
         self.config, self.env = config, env
-        self.num_kinds, p, d = env.num_kinds, env.param_dim, env.obs_dim
+        self.num_kinds, p = env.num_kinds, env.param_dim
         self.low = jnp.asarray(env.param_low, jnp.float32)
         self.high = jnp.asarray(env.param_high, jnp.float32)
-        bias = np.asarray(config.param_init or np.zeros(p), np.float32)
-        weights = np.asarray(config.param_init_weights or np.zeros((p, d)), np.float32)
-        if bias.shape != (p,):
-            raise ConfigError(f"param_init has {bias.size} numbers; {env.name} has P = {p}")
-        if weights.shape != (p, d):
-            raise ConfigError(
-                f"param_init_weights is {'×'.join(map(str, weights.shape))}; {env.name} needs "
-                f"P × obs_dim = {p}×{d}"
-            )
-        self.pass_w, self.pass_b = jnp.asarray(weights), jnp.asarray(bias)
+        self.pass_w, self.pass_b = pass_through(config, env)
         self.actor = MLP(
             config.policy_hidden,
             p,

@@ -121,6 +121,7 @@ class Actor(nn.Module):
     policy_hidden: Sequence[int]
     log_std_min: float
     log_std_max: float
+    mean_init: Callable = kaiming  # the mean output's kernel (small under a pass-through)
 
     @nn.compact
     def __call__(self, obs: jax.Array, neighbors: jax.Array, mask: jax.Array):
@@ -134,7 +135,7 @@ class Actor(nn.Module):
         x = jnp.concatenate(features, axis=-1)
         for width in self.policy_hidden:  # the shared trunk of the mean and log-std heads
             x = nn.relu(dense(width)(x))
-        mean = dense(self.num_params, "mean")(x)
+        mean = dense(self.num_params, "mean", self.mean_init)(x)
         log_std = jnp.clip(dense(self.num_params, "log_std")(x), self.log_std_min, self.log_std_max)
         if attentions:
             attention = jnp.stack(attentions, axis=-4)
