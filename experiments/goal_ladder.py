@@ -98,5 +98,19 @@ RUNGS = {
         "algo": "pdgn",
         "set": {**_WIDE, **_PASS_THROUGH},
     },
+    # a penalty on the pre-squash mean (mean_reg · mean(μ²)), which keeps it out of tanh's flat
+    # tails: P-DGN's mean ran to ±30…260 there, its parameters at the bounds (the doc's probe)
+    "pdgn-wide-mean-reg": {
+        "does": "P-DGN on 256-wide networks + a 1e-3 penalty on the pre-squash mean",
+        "from": "pdgn-wide",
+        "algo": "pdgn",
+        "set": {**_WIDE, "mean_reg": 1e-3},
+    },
+    "pdqn-wide-mean-reg": {
+        "does": "the paper's P-DQN on 256-wide networks + a 1e-3 penalty on the pre-squash mean",
+        "from": "pdqn-wide",
+        "algo": "pdqn",
+        "set": {**_WIDE, "mean_reg": 1e-3},
+    },
 }
 TARGET = None  # no target on the ladder: it measures; the tuned preset carries the targets

@@ -81,6 +81,10 @@ class TrainConfig:
     policy_hidden: tuple[int, ...] = (1024, 256)
     log_std_min: float = -5.0
     log_std_max: float = 2.0
+    # λ_μ·mean(μ²) on the Gaussian head's pre-squash mean in the actor loss; 0 = off (the
+    # paper's). Keeps μ out of tanh's flat tails, where the actor's gradient vanishes
+    # (docs/diagnosis-pamdp.md, the Goal ladder)
+    mean_reg: float = 0.0
     actor_loss_sample: bool = True  # Eq. 7 on reparametrised samples (False: on the mean)
     critic_hidden: tuple[int, ...] = (256, 128, 256)
     multipass: bool = False  # MP-DQN critic (one masked pass per kind)
@@ -121,9 +125,9 @@ class TrainConfig:
         """Refuse settings that make no sense, with a one-line ConfigError naming the field.
 
         Rules: every float finite; lr_critic, lr_actor, lr_kappa, reward_scale > 0; lr_*_power,
-        max_grad_norm (0 disables), trr_lambda, eps_decay, param_out_init_std, q_out_init_std,
-        ou_theta, ou_sigma >= 0; eps_start, eps_end in [0, 1]; 0 < gamma < 1; 0 < tau,
-        tau_actor <= 1; log_std_min < log_std_max; counts and widths >= 1 (warmup_episodes,
+        max_grad_norm (0 disables), trr_lambda, mean_reg, eps_decay, param_out_init_std,
+        q_out_init_std, ou_theta, ou_sigma >= 0; eps_start, eps_end in [0, 1]; 0 < gamma < 1;
+        0 < tau, tau_actor <= 1; log_std_min < log_std_max; counts and widths >= 1 (warmup_episodes,
         warmup_transitions, final_eval_episodes, n_conv >= 0; dqn_bins >= 2; conv_hidden divisible
         by n_heads); warmup_transitions <= buffer_size (else no update ever starts);
         param_init_weights rows of one length; bester-pdqn not multipass (that is bester-mpdqn);
@@ -177,6 +181,7 @@ class TrainConfig:
             "lr_actor_power": (0.0, math.inf, True),
             "max_grad_norm": (0.0, math.inf, True),
             "trr_lambda": (0.0, math.inf, True),  # a weight on a KL: negative rewards divergence
+            "mean_reg": (0.0, math.inf, True),  # negative would push μ into the tails
             "eps_start": (0.0, 1.0, True),  # probabilities
             "eps_end": (0.0, 1.0, True),
             "eps_decay": (0.0, math.inf, True),

@@ -31,6 +31,7 @@ def smoke(**sets) -> TrainConfig:
         ("eps_decay=-1e-4", "eps_decay=-0.0001 must be >= 0.0"),
         ("max_grad_norm=-1", "max_grad_norm=-1.0 must be >= 0.0"),
         ("trr_lambda=-0.03", "trr_lambda=-0.03 must be >= 0.0"),
+        ("mean_reg=-1e-3", "mean_reg=-0.001 must be >= 0.0"),
         ("log_std_min=2", "log_std_min=2.0 must be < log_std_max=2.0"),
         ("gamma=1", "gamma=1.0: need 0 < gamma < 1"),
         ("tau=0", "tau=0.0 must be > 0.0 and <= 1.0"),

@@ -115,23 +115,31 @@ class ParamAgent:
         (engagement: ±20 vs ±π/4) do not dominate its input."""
         return 2.0 * (x - self.low) / (self.high - self.low) - 1.0
 
-    def parameters(self, actor_params, obs, neighbors, mask, key=None):
-        """x(o, C; θ) f[..., N, K]: a reparametrised sample of the squashed Gaussian, or its mode
-        (the squashed mean) when key is None. Also returns the attention weights.
-        One graph takes one key; a batch of graphs f[B, N, obs_dim] takes keys u32[B, 2], one
-        per graph (the networks run on the whole batch, the draws stay per graph)."""
+    def head(self, actor_params, obs, neighbors, mask):
+        """(pre-squash mean, log σ, attention) of the actor, the pass-through's offset added."""
         mean, log_std, attention = self.actor.apply(actor_params, obs, neighbors, mask)
         if self.pass_through is not None:
             mean = mean + squashed_offset(obs, *self.pass_through)
+        return mean, log_std, attention
+
+    def squash(self, mean, log_std, key=None):
+        """A reparametrised sample of the squashed Gaussian, or its mode (the squashed mean)
+        when key is None. One graph takes one key; a batch of graphs f[B, N, ·] takes keys
+        u32[B, 2], one per graph (the networks run on the whole batch, the draws stay per graph)."""
         if key is None:
-            return policy(mean, log_std, self.low, self.high)[1].forward(mean), attention
+            return policy(mean, log_std, self.low, self.high)[1].forward(mean)
 
         def draw(mean, log_std, key):
             return policy(mean, log_std, self.low, self.high)[0].sample(seed=key)
 
         for _ in range(mean.ndim - 2):  # one key per graph
             draw = jax.vmap(draw)
-        return draw(mean, log_std, key), attention
+        return draw(mean, log_std, key)
+
+    def parameters(self, actor_params, obs, neighbors, mask, key=None):
+        """x(o, C; θ) f[..., N, K] (see `squash`) and the attention weights."""
+        mean, log_std, attention = self.head(actor_params, obs, neighbors, mask)
+        return self.squash(mean, log_std, key), attention
 
     def q_values(self, critic_params, obs, x):
         return self.critic.apply(critic_params, obs, self.normalise(x))
@@ -164,23 +172,28 @@ class ParamAgent:
         return critic_loss(q_taken, targets)
 
     def actor_loss(self, actor_params, critic_params, batch: Transition, key, trr_params):
-        """Eq. 7 with ω = critic_params held fixed (only θ is differentiated), + λ·TRR (Eq. 4)."""
+        """Eq. 7 with ω = critic_params held fixed (only θ is differentiated), + λ·TRR (Eq. 4),
+        + mean_reg·mean(μ²) where set (not the paper's; off by default)."""
         c = self.config
         b = batch.obs.shape[0]
         keys = jax.random.split(key, b) if c.actor_loss_sample else None
 
         graph = (batch.neighbors, batch.neighbor_mask)  # C_t, for o and for o′
-        x, attention = self.parameters(actor_params, batch.obs, *graph, keys)
+        mean, log_std, attention = self.head(actor_params, batch.obs, *graph)
+        x = self.squash(mean, log_std, keys)
         objective = actor_objective(
             self.q_values(jax.lax.stop_gradient(critic_params), batch.obs, x)
         )
+        loss = objective
+        if switched_on(c.mean_reg, 0.0):  # off at 0: not in the program (hparams.OFF)
+            loss = loss + c.mean_reg * jnp.mean(jnp.square(mean))
         if not self.uses_trr:
-            return objective, (objective, jnp.full((), NO_LOSS, objective.dtype))
+            return loss, (objective, jnp.full((), NO_LOSS, objective.dtype))
 
         target = self.parameters(trr_params, batch.next_obs, *graph)[1]  # G(o′, C_t), fixed
         _, valid = neighbourhood(*graph)
         trr = trr_loss(attention, target, valid, c.trr_direction)
-        return objective + c.trr_weight * trr, (objective, trr)
+        return loss + c.trr_weight * trr, (objective, trr)
 
     def update_critic(self, state: ParamAgentState, batch: Transition):
         targets = self.td_targets(state, batch)

@@ -10,11 +10,11 @@ The step-size decay powers stay constants too: XLA computes (1 + k/κ)^1.0 exact
 when the power is a constant, not when it is an argument, so a traced power would have moved
 every existing run by a rounding; a sweep over them runs one program per value instead.
 
-Three traced settings also switch a part of the program off at one value (OFF): no gradient
-clipping at max_grad_norm 0, no TRR term at trr_lambda 0, rewards stored as paid at
-reward_scale 1. A config at such a value keeps it as a Python constant (the part stays out of
-the program), so the lanes of one program agree on every switch: `structure` tells which configs
-may share a program.
+Four traced settings also switch a part of the program off at one value (OFF): no gradient
+clipping at max_grad_norm 0, no TRR term at trr_lambda 0, no mean penalty at mean_reg 0,
+rewards stored as paid at reward_scale 1. A config at such a value keeps it as a Python
+constant (the part stays out of the program), so the lanes of one program agree on every
+switch: `structure` tells which configs may share a program.
 
     names = traced_names(config)
     values = lane_values([config, other], names)   # {name: f[lanes]}
@@ -45,6 +45,7 @@ TRACED = (
     "eps_decay",
     "eps_end",
     "trr_lambda",
+    "mean_reg",
     "log_std_min",
     "log_std_max",
     "reward_scale",
@@ -52,7 +53,7 @@ TRACED = (
     "ou_sigma",
 )
 # the value at which a traced setting removes a part of the program (see the module docstring)
-OFF = {"max_grad_norm": 0.0, "trr_lambda": 0.0, "reward_scale": 1.0}
+OFF = {"max_grad_norm": 0.0, "trr_lambda": 0.0, "mean_reg": 0.0, "reward_scale": 1.0}
 # settings that act on rewards and returns, which are float64 under jax_enable_x64 (SPEC §3); the
 # others act on the float32 networks and their optimisers and stay float32
 REWARD_SIDE = ("gamma", "reward_scale")
