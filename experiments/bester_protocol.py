@@ -41,12 +41,15 @@ LEARNER = {  # their agents' optimisation, on both domains
 }
 
 
-# The P-DGN paper's learners on these domains, what the learner ladder found
-# (experiments/platform_ladder.py, docs/diagnosis-pamdp.md): everything of theirs (Gaussian head,
-# step sizes and their Robbins–Monro decay, τ, TRR, relation kernels, P-DQN's one-pass critic)
-# but Table 4's widths, which stop learning on Platform; the networks are Bester's widths
-# instead: the critic one hidden layer, the actor obs → encoder → head.
+# The P-DGN paper's learners on these domains, what the learner ladders found
+# (experiments/platform_ladder.py, experiments/goal_ladder.py, docs/diagnosis-pamdp.md):
+# everything of theirs (Gaussian head, step sizes and their Robbins–Monro decay, τ, TRR,
+# relation kernels, P-DQN's one-pass critic) but Table 4's widths, which stop learning on
+# Platform; the networks are Bester's widths instead (the critic one hidden layer, the actor
+# obs → encoder → head), and the head's pre-squash mean is held out of tanh's flat tails by a
+# small penalty (mean_reg; P-DGN's mean ran to ±30…280 on both domains without it).
 TUNED_ALGOS = ("pdgn", "pdgn-r", "pdqn")
+TUNED_MEAN_REG = 1e-3
 
 
 def tuned_learner(learner: dict) -> dict:
@@ -56,6 +59,7 @@ def tuned_learner(learner: dict) -> dict:
         "encoder_hidden": (),
         "encoder_out": width,
         "policy_hidden": (),
+        "mean_reg": TUNED_MEAN_REG,
     }
 
 

@@ -118,16 +118,19 @@ def test_spread_paper_preset_is_table_4_whatever_the_tuned_one_does(algo):
 @pytest.mark.parametrize("env", ["platform", "goal"])
 def test_pamdp_tuned_preset_changes_only_the_widths_of_the_paper_learners(env):
     """The tuned preset is the paper preset with Bester's widths on pdgn / pdgn-r / pdqn (the
-    learner ladder's pdgn-small rung, experiments/platform_ladder.py); everything else of theirs
-    and of the paper's stays, and Bester's agents are untouched."""
+    learner ladder's pdgn-small rung, experiments/platform_ladder.py) and the mean penalty (the
+    Goal ladder's pdgn-wide-mean-reg); everything else of theirs and of the paper's stays, and
+    Bester's agents are untouched."""
     widths = ("critic_hidden", "encoder_hidden", "encoder_out", "policy_hidden")
     for algo in ("pdgn", "pdgn-r", "pdqn", "bester-mpdqn"):
         paper, tuned = resolve(env, algo, "paper"), resolve(env, algo, "tuned")
         changed = {
             k for k in paper.to_json() if getattr(paper, k) != getattr(tuned, k) and k != "preset"
         }
-        assert changed == (set() if algo == "bester-mpdqn" else set(widths)), (algo, changed)
+        recipe = {*widths, "mean_reg"}
+        assert changed == (set() if algo == "bester-mpdqn" else recipe), (algo, changed)
     tuned = resolve(env, "pdgn", "tuned")
+    assert tuned.mean_reg == 1e-3 and resolve(env, "pdgn", "paper").mean_reg == 0.0
     bester = resolve(env, "bester-mpdqn", "paper")
     assert tuned.critic_hidden == bester.critic_hidden and tuned.policy_hidden == ()
     assert tuned.encoder_out == bester.policy_hidden[0] and tuned.encoder_hidden == ()
@@ -136,3 +139,8 @@ def test_pamdp_tuned_preset_changes_only_the_widths_of_the_paper_learners(env):
 
         rung = resolve(env, "pdgn", "ladder", dict(RUNGS["pdgn-small"]["set"]))
         assert all(getattr(rung, k) == getattr(tuned, k) for k in widths)
+    else:
+        from experiments.goal_ladder import RUNGS
+
+        rung = resolve(env, "pdgn", "quick", dict(RUNGS["pdgn-wide-mean-reg"]["set"]))
+        assert all(getattr(rung, k) == getattr(tuned, k) for k in (*widths, "mean_reg"))
