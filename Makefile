@@ -64,9 +64,10 @@ experiment: install
 
 # A ladder (experiments/<LADDER>_ladder.py) into runs/<LADDER>-ladder (or OUT), then its report:
 # spread's learnability ladder (every learner and two references on every rung, g per learner
-# and rung) or Platform's learner ladder (one ingredient per rung, from Bester's P-DQN to ours).
+# and rung) or Platform's and Goal's learner ladders (one ingredient per rung, from Bester's
+# P-DQN to ours).
 # make ladder SEEDS=3 [SET="env.landmark_order=nearest" OUT=runs/spread-ladder-nearest]
-# make ladder LADDER=platform SEEDS=5
+# make ladder LADDER=platform SEEDS=5   (or LADDER=goal)
 LADDER ?= spread
 ladder: install
 	$(PDGN) ladder --env $(LADDER) --seeds $(SEEDS) $(if $(SET),--set $(SET)) $(if $(OUT),--out $(OUT))

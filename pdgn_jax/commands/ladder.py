@@ -1,8 +1,8 @@
 """`pdgn ladder`: a ladder of experiments/<env>_ladder.py, then its report.
 
-Two ladders exist: spread's learnability ladder (smaller versions of the task, every learner on
-each, read as g against two fixed references) and Platform's learner ladder (one ingredient of
-the learner per rung, from Bester et al.'s P-DQN to the paper's). A ladder module declares ENV,
+Three ladders exist: spread's learnability ladder (smaller versions of the task, every learner
+on each, read as g against two fixed references) and Platform's and Goal's learner ladders (one
+ingredient of the learner per rung, from Bester et al.'s P-DQN to the paper's). A ladder module declares ENV,
 LEARNERS, REFERENCES (fixed policies trained on every rung beside the learners; may be empty),
 PRESET, TARGET and RUNGS: name -> {"does": text, "env": env settings, "set": train settings,
 "algo": the rung's only learner (default: every learner), "from": the rung it changes}.
