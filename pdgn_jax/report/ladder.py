@@ -290,8 +290,9 @@ def render_markdown(report: dict, figure: str | None, curves: str | None = None)
 
 
 def plot_ladder(report: dict, stem: Path) -> list[Path]:
-    """Grouped bars: each seed's value per rung (x) and learner (bars), the CI as error bars,
-    lines at 0 and 1 (g's floor and ceiling; Platform's return from nothing to the goal)."""
+    """Grouped bars: the mean value per rung (x) and learner (bars), written over its bar, the CI
+    as error bars, lines at 0 and 1 (g's floor and ceiling; Platform's return from nothing to
+    the goal)."""
     from matplotlib.figure import Figure
 
     from pdgn_jax.report.plots import save_figure
@@ -306,8 +307,11 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
         for i, algo in enumerate(present):
             row = rung["learners"][algo]
             mean, (lo, hi) = row["value_mean"], row["value_ci"]
+            centre = x - 0.4 + width * (i + 0.5)
+            # the mean written over its bar, so that a bar of 0 reads as 0, not as "not run"
+            ax.text(centre, max(mean, hi), f"{mean:.2f}", ha="center", va="bottom", fontsize=7)
             ax.bar(
-                x - 0.4 + width * (i + 0.5),
+                centre,
                 mean,
                 width,
                 yerr=[[mean - lo], [hi - mean]],
