@@ -2,10 +2,11 @@
 
 Three ladders exist: spread's learnability ladder (smaller versions of the task, every learner
 on each, read as g against two fixed references) and Platform's and Goal's learner ladders (one
-ingredient of the learner per rung, from Bester et al.'s P-DQN to the paper's). A ladder module declares ENV,
-LEARNERS, REFERENCES (fixed policies trained on every rung beside the learners; may be empty),
-PRESET, TARGET and RUNGS: name -> {"does": text, "env": env settings, "set": train settings,
-"algo": the rung's only learner (default: every learner), "from": the rung it changes}.
+ingredient of the learner per rung, from Bester et al.'s P-DQN to the paper's). A ladder module
+declares ENV, LEARNERS, REFERENCES (fixed policies trained on every rung beside the learners; may
+be empty), PRESET, TARGET and RUNGS: name -> {"does": text, "env": env settings, "set": train
+settings, "algo": the rung's only learner (default: every learner), "from": the rung it
+changes}.
 
 Every rung is an experiment directory DIR/<rung>/ with a run per algorithm, trained as
 `pdgn experiment` trains them: rerunning the same command skips the finished runs and resumes
