@@ -249,31 +249,29 @@ def test_dqn_action_set_and_hybrid_mapping():
 
 def test_mean_reg_adds_its_penalty_on_the_pre_squash_mean_and_pulls_the_mean_in(setup):
     """actor loss(mean_reg = λ) − actor loss(0) = λ·mean(μ²) of the head's pre-squash mean on
-    the batch; its gradient shrinks |μ|; at 0 the term is not in the program."""
+    the batch, with the same draws of x; a step down the penalty shrinks |μ|; at 0 the term is
+    not in the program."""
+    from pdgn_jax.learner.hparams import traced_names
+
     config, env, agent, state = setup
     batch = make_batch(env, jax.random.PRNGKey(7))
     key = jax.random.PRNGKey(8)
-    keys = jax.random.split(key, batch.obs.shape[0])
     graph = (batch.neighbors, batch.neighbor_mask)
     lam = 0.25
     reg = ParamAgent(dataclasses.replace(config, mean_reg=lam), env)
 
-    def loss(a, actor):
-        return a.actor_loss(actor, state.critic, batch, key, state.actor_target)[0]
+    @jax.jit
+    def measure(actor):
+        def loss(a):
+            return a.actor_loss(actor, state.critic, batch, key, state.actor_target)[0]
 
-    mean = agent.head(state.actor, batch.obs, *graph)[0]
-    np.testing.assert_allclose(
-        loss(reg, state.actor) - loss(agent, state.actor),
-        lam * float(jnp.mean(mean**2)),
-        rtol=1e-4,
-    )
-    # the sampled x (and so the objective) is the same draw in both
-    x = agent.squash(mean, agent.head(state.actor, batch.obs, *graph)[1], keys)
-    np.testing.assert_array_equal(x, agent.parameters(state.actor, batch.obs, *graph, keys)[0])
-    # one plain gradient step on the penalty alone shrinks the mean's size
-    grads = jax.grad(lambda p: lam * jnp.mean(reg.head(p, batch.obs, *graph)[0] ** 2))(state.actor)
-    moved = jax.tree.map(lambda p, g: p - 0.1 * g, state.actor, grads)
-    assert float(jnp.mean(reg.head(moved, batch.obs, *graph)[0] ** 2)) < float(jnp.mean(mean**2))
-    from pdgn_jax.learner.hparams import traced_names
+        def size(actor):
+            return jnp.mean(reg.head(actor, batch.obs, *graph)[0] ** 2)
 
+        moved = jax.tree.map(lambda p, g: p - 0.1 * g, actor, jax.grad(size)(actor))
+        return loss(reg) - loss(agent), size(actor), size(moved)
+
+    gap, size, moved = measure(state.actor)
+    np.testing.assert_allclose(gap, lam * size, rtol=1e-4)
+    assert float(moved) < float(size)
     assert "mean_reg" not in traced_names(config) and "mean_reg" in traced_names(reg.config)

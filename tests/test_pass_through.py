@@ -40,14 +40,14 @@ def test_the_mode_starts_at_the_pass_through_in_each_kinds_range():
     obs = observations()
     u = np.asarray(obs) @ np.asarray(WEIGHTS, np.float32).T + np.asarray(BIAS, np.float32)
     expected = in_env_units(env, np.clip(u, -ATANH_LIMIT, ATANH_LIMIT))
-    mode = agent.parameters(state.actor, obs, *env.graph(None), None)[0]
+    mode = jax.jit(agent.parameters)(state.actor, obs, *env.graph(None))[0]
     np.testing.assert_allclose(mode, expected, rtol=1e-5, atol=1e-5)
     # the greedy act proposes the same parameters
-    action, _ = agent.act(state, obs[0], *env.graph(None), None, KEY, 0.0, True)
-    np.testing.assert_allclose(action.param, expected[0], rtol=1e-5, atol=1e-5)
+    act = jax.jit(lambda s, o: agent.act(s, o, *env.graph(None), None, KEY, 0.0, True)[0])
+    np.testing.assert_allclose(act(state, obs[0]).param, expected[0], rtol=1e-5, atol=1e-5)
     # with the default small output kernel (N(0, 1e-4²)) it starts near, not at, u(s)
     near, near_state, _ = paper_head(param_init=BIAS, param_init_weights=WEIGHTS)
-    gap = np.abs(near.parameters(near_state.actor, obs, *env.graph(None), None)[0] - expected)
+    gap = np.abs(jax.jit(near.parameters)(near_state.actor, obs, *env.graph(None))[0] - expected)
     assert 0 < gap.max() < 1e-2
 
 
@@ -55,7 +55,7 @@ def test_without_a_pass_through_the_head_is_the_papers():
     agent, state, env = paper_head()
     assert agent.pass_through is None
     obs = observations()
-    mode = np.asarray(agent.parameters(state.actor, obs, *env.graph(None), None)[0])
+    mode = np.asarray(jax.jit(agent.parameters)(state.actor, obs, *env.graph(None))[0])
     # a Kaiming mean kernel (std √(2/fan_in) = 0.5) spreads the mode over the range
     assert np.asarray(state.actor["params"]["mean"]["kernel"]).std() > 0.1
     assert mode.std(axis=0).min() > 1e-2
