@@ -139,5 +139,18 @@ RUNGS = {
         "algo": "pdgn",
         "set": {**_BESTER_ON_PDQN, "multipass": True},
     },
+    # the Goal ladder's mean penalty (mean_reg · mean(μ²) on the pre-squash mean), here
+    "pdqn-small-mean-reg": {
+        "does": "the paper's P-DQN on 128-wide networks + a 1e-3 penalty on the pre-squash mean",
+        "from": "pdqn-small",
+        "algo": "pdqn",
+        "set": {**_SMALL, "mean_reg": 1e-3},
+    },
+    "pdgn-small-mean-reg": {
+        "does": "P-DGN on 128-wide networks + a 1e-3 penalty on the pre-squash mean",
+        "from": "pdgn-small",
+        "algo": "pdgn",
+        "set": {**_SMALL, "mean_reg": 1e-3},
+    },
 }
 TARGET = None  # no target on the ladder: it measures; the tuned preset carries the targets

@@ -190,6 +190,7 @@ def test_the_platform_plan_trains_each_rung_s_own_learner_with_its_settings():
         "pdqn-bester-opt",
         "pdqn-multipass",
         "pdqn-small",
+        "pdqn-small-mean-reg",
     }
     assert plan["pdgn-multipass"]["pdgn"].multipass and not plan["pdqn"]["pdqn"].multipass
     with pytest.raises(UserError, match="no ladder for env 'probe'; valid: spread, platform, goal"):
