@@ -190,7 +190,7 @@ class ParamAgent:
         if not self.uses_trr:
             return loss, (objective, jnp.full((), NO_LOSS, objective.dtype))
 
-        target = self.parameters(trr_params, batch.next_obs, *graph)[1]  # G(o′, C_t), fixed
+        target = self.head(trr_params, batch.next_obs, *graph)[2]  # G(o′, C_t), fixed
         _, valid = neighbourhood(*graph)
         trr = trr_loss(attention, target, valid, c.trr_direction)
         return loss + c.trr_weight * trr, (objective, trr)
