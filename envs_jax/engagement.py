@@ -35,7 +35,13 @@ from envs_jax.engagement_dynamics import (
     unicycle_step,
     wrap_angle,
 )
-from envs_jax.engagement_obs import OBS_COLUMNS, OBS_FIXED_ROWS, assigned_target, observe
+from envs_jax.engagement_obs import (
+    OBS_COLUMNS,
+    OBS_FIXED_ROWS,
+    OBS_FRAMES,
+    assigned_target,
+    observe,
+)
 from envs_jax.fire import FRATRICIDE, MISS, resolve_fire
 from envs_jax.flocking import UnicycleBounds, accel_to_unicycle, olfati_saber
 from envs_jax.graph import knn_graph
@@ -105,6 +111,9 @@ class EngagementConfig:
     # mission mode
     rally_steps: int = 40  # env-driven steps after each destruction (2 s)
     rally_point: str = "centroid"  # "centroid" of the agents or the map "center"
+    # the observation's frame (engagement_obs.observe): "world" (the paper's) or "ego" (every
+    # other row's x, y and heading turned into the agent's own heading frame)
+    obs_frame: str = "world"
 
     def validate(self) -> None:
         m = self.num_targets
@@ -127,6 +136,8 @@ class EngagementConfig:
             raise ConfigError("need 0 < obstacle_radius_min <= obstacle_radius_max")
         if self.dt <= 0 or self.r_min <= 0 or self.spawn_candidates < 1 or self.rally_steps < 0:
             raise ConfigError("dt, r_min > 0, spawn_candidates >= 1, rally_steps >= 0 required")
+        if self.obs_frame not in OBS_FRAMES:
+            raise ConfigError(f"obs_frame={self.obs_frame!r}; valid: " + ", ".join(OBS_FRAMES))
         if self.rally_point not in ("centroid", "center"):
             raise ConfigError(f"rally_point={self.rally_point!r}; valid: centroid, center")
         if self.clearance_reading not in rw.CLEARANCE_READINGS:

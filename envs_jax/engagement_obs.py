@@ -11,6 +11,7 @@ from envs_jax.engagement_dynamics import wrap_angle
 OBS_COLUMNS = 5  # x, y, speed, heading, radius
 OBS_FIXED_ROWS = 6  # assigned target, 2 obstacles, 2 other targets, ego
 ROW_ASSIGNED, ROW_OBSTACLES, ROW_TARGETS, ROW_EGO, ROW_NEIGHBORS = 0, 1, 3, 5, 6
+OBS_FRAMES = ("world", "ego")
 
 
 def assigned_target(state):
@@ -51,6 +52,12 @@ def observe(config, state, neighbors, mask) -> jax.Array:
       radius  / R_hit (UAV 0.02, target 0.3, obstacle 0.2–0.6): never 0 in a present row, so it
               doubles as a presence flag.
     Absent rows (no alive assigned target, fewer obstacles/targets, empty neighbour slots) are 0.
+
+    `config.obs_frame = "ego"` (not the paper's) turns every row but the ego's into the agent's
+    own frame: x, y rotated by −θ (x ahead, y to the left) and headings minus θ, wrapped, so
+    that an object dead ahead reads (d, 0, ·, 0 if it flies the same way) and the aim φ at it is
+    atan2(y, x). A target at rest and an obstacle keep heading 0. The ego row stays absolute
+    (position and θ in the world frame: what places the agent against the walls).
     """
     c = config
     dt = float_dtype()
@@ -59,9 +66,18 @@ def observe(config, state, neighbors, mask) -> jax.Array:
         [1 / c.map_size, 1 / c.map_size, 1 / c.v_max, 1 / jnp.pi, 1 / c.hit_range], dt
     )
 
-    def rows(rel, speed, heading, radius, present):
-        """rel f[N, R, 2], speed/heading/radius f[N, R] or broadcastable -> f[N, R, 5]."""
+    ego_frame = c.obs_frame == "ego"
+    cos, sin = jnp.cos(state.agent_heading)[:, None], jnp.sin(state.agent_heading)[:, None]
+
+    def rows(rel, speed, heading, radius, present, turn=ego_frame, moving=None):
+        """rel f[N, R, 2], speed/heading/radius f[N, R] or broadcastable -> f[N, R, 5]; `turn`:
+        into the ego frame (headings only where `moving`, default everywhere)."""
         shape = rel.shape[:2]
+        if turn:
+            x, y = rel[..., 0], rel[..., 1]
+            rel = jnp.stack([cos * x + sin * y, cos * y - sin * x], axis=-1)
+            relative = jnp.broadcast_to(heading, shape) - state.agent_heading[:, None]
+            heading = relative if moving is None else jnp.where(moving, relative, 0.0)
         cols = [rel[..., 0], rel[..., 1]] + [
             jnp.broadcast_to(x, shape).astype(dt) for x in (speed, wrap_angle(heading), radius)
         ]
@@ -80,6 +96,7 @@ def observe(config, state, neighbors, mask) -> jax.Array:
         t_heading[idx][:, None],
         c.target_radius,
         has[:, None],
+        moving=t_speed[idx][:, None] > 0,
     )
     o_rel = state.obstacle_pos[None, :, :] - pos[:, None, :]  # [N, O, 2]
     if state.obstacle_pos.shape[0]:
@@ -91,6 +108,7 @@ def observe(config, state, neighbors, mask) -> jax.Array:
             0.0,
             state.obstacle_radius[o_idx],
             o_ok,
+            moving=False,
         )
     else:
         o_rows = jnp.zeros((n, 2, OBS_COLUMNS), dt)
@@ -106,6 +124,7 @@ def observe(config, state, neighbors, mask) -> jax.Array:
         t_heading[ot_idx],
         c.target_radius,
         ot_ok,
+        moving=t_speed[ot_idx] > 0,
     )
     ego = rows(
         pos[:, None],
@@ -113,6 +132,7 @@ def observe(config, state, neighbors, mask) -> jax.Array:
         state.agent_heading[:, None],
         c.agent_radius,
         jnp.ones((n, 1), bool),
+        turn=False,
     )
     nb = rows(
         pos[neighbors] - pos[:, None, :],

@@ -2,6 +2,7 @@
 constraints, robustness and the SPEC §3 contract. Fire control: test_engagement_fire.py; Table 1
 rewards: test_engagement_rewards.py; shared env and states: engagement_helpers.py."""
 
+import dataclasses
 import math
 
 import jax
@@ -65,6 +66,7 @@ def test_default_attributes_match_the_paper():
         ({"omega_max": -5.0}, ["omega_max"]),
         ({"aim_max": -0.1}, ["aim_max"]),
         ({"clearance_reading": "exact"}, ["clearance_reading", "continuous", "literal"]),
+        ({"obs_frame": "body"}, ["obs_frame='body'", "world", "ego"]),
     ],
 )
 def test_config_errors_are_one_line(overrides, words):
@@ -260,6 +262,41 @@ def test_observation_rows_by_hand():
     o2 = np.asarray(obs_fn(s_dead, nb, mask))[0].reshape(13, 5)
     np.testing.assert_array_equal(o2[0], 0)
     np.testing.assert_allclose(o2[3], rows[3], atol=1e-6)
+
+
+def test_the_ego_frame_observation_by_hand():
+    """obs_frame="ego": agent 0 faces +y (θ = π/2), so world (x, y) reads (y, −x): ahead, left."""
+    s = make_state(
+        agents={0: (10.0, 10.0), 1: (11.0, 10.0), 2: (10.0, 12.0)},
+        heading=[math.pi / 2, -1.0, 3.0, 0, 0, 0],
+        speed=[6.0, 8.0, 5.0, 5, 5, 5],
+        targets=[(20.0, 10.0), (10.0, 30.0)],
+        target_vel=jnp.array([[0.0, 2.0], [0.0, 0.0]]),
+        assignment=jnp.array([0, 0, 0, 1, 1, 1]),
+    )
+    s = s.replace(
+        obstacle_pos=jnp.array([[10.0, 5.0], [4.0, 10.0]]), obstacle_radius=jnp.array([1.0, 3.0])
+    )
+    nb, mask = ENV.graph(s)
+    ego = dataclasses.replace(ENV.config, obs_frame="ego")
+    rows = np.asarray(observe(ego, s, nb, mask))[0].reshape(13, 5)
+    world = np.asarray(observe(ENV.config, s, nb, mask))[0].reshape(13, 5)
+    L = 50.0
+    # target 0, 10 m to the east: on the right; it flies north, as the agent does: heading 0
+    np.testing.assert_allclose(rows[0], [0, -10 / L, 2 / 10, 0, 1.5 / 5], atol=1e-6)
+    np.testing.assert_allclose(rows[1], [0, 6 / L, 0, 0, 3 / 5], atol=1e-6)  # west: left
+    np.testing.assert_allclose(rows[2], [-5 / L, 0, 0, 0, 1 / 5], atol=1e-6)  # south: behind
+    np.testing.assert_allclose(rows[3], [20 / L, 0, 0, 0, 0.3], atol=1e-6)  # north, at rest
+    np.testing.assert_array_equal(rows[5], world[5])  # the ego row stays absolute
+    np.testing.assert_allclose(
+        rows[6], [0, -1 / L, 0.8, (-1 - math.pi / 2) / math.pi, 0.02], atol=1e-6
+    )
+    np.testing.assert_allclose(
+        rows[7], [2 / L, 0, 0.5, (3 - math.pi / 2) / math.pi, 0.02], atol=1e-6
+    )
+    np.testing.assert_array_equal(rows[8:], 0)
+    # the aim at the assigned target's centre is atan2(y, x) of its row: −π/2, on the right
+    assert math.atan2(rows[0, 1], rows[0, 0]) == pytest.approx(-math.pi / 2)
 
 
 # SPAWN -------------------------------------------------------------------------------------------
