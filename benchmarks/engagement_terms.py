@@ -15,7 +15,8 @@ agents and episodes, then over seeds (± the std over seeds):
   assigned target's centre hits by the env's own ray test, outside the clearance zone), how
   often the policy fires there, how many of its shots were taken there, and (P-DGN, P-DGN-R,
   P-DQN) how often its critic rates the controller's shot there (its greedy parameters, the aim
-  φ at the target's centre) above its own greedy action;
+  φ at the target's centre) above its own greedy action; and what a hit pays there (Table 1's
+  hit reward for the assigned target), where the policy fired and where it held;
 - with `--fire-where-could`, each learner once more with the controller's fire decision
   (`FireWhereCould`: where the controller would fire, fire at the centre; else its own action):
   what its motion is worth with the controller's trigger;
@@ -35,6 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs_jax import HybridAction
+from envs_jax.engagement_rewards import hit_reward
+from envs_jax.fire import HIT
 from envs_jax.scripted import FIRE, os_scripted_action
 from pdgn_jax.driver.rollout import restore_agent
 from pdgn_jax.driver.runner import load_run_config
@@ -93,6 +96,20 @@ def play(trainer: Trainer, agent, keys) -> dict:
         out["could"] = jnp.sum(could) / steps
         out["fire_if_could"] = jnp.sum(fired & could) / jnp.maximum(jnp.sum(could), 1)
         out["could_if_fire"] = jnp.sum(fired & could) / jnp.maximum(jnp.sum(fired), 1)
+        # what a hit would pay there (Table 1's azimuth-diversity reward, the assigned target)
+        pays = jax.vmap(
+            lambda st: hit_reward(
+                jnp.full(st.assignment.shape, HIT),
+                st.assignment,
+                st.agent_pos,
+                st.target_pos,
+                st.assignment,
+                jnp.asarray(env.config.demand),
+                env.config.hit_scale,
+            )
+        )(extra["state"])
+        for name, where in (("pays_fired", could & fired), ("pays_held", could & ~fired)):
+            out[name] = jnp.sum(pays * where) / jnp.maximum(jnp.sum(where), 1)
         out["steps"] = jnp.sum(alive)
         out["destroyed"] = jnp.sum(info["targets_destroyed"] * alive)
         out["ended"] = ~alive[-1] | jnp.any(info["terminated"])
@@ -118,10 +135,12 @@ class FireWhereCould:
 
 
 def measure(run_dir: Path, episodes: int, fire_where_could: bool = False) -> tuple[str, dict]:
-    """(algo, {name: f[seeds]}): each seed's mean over its episodes."""
+    """(the run's name, {name: f[seeds]}): each seed's mean over its episodes. The name is the
+    run directory's (an experiment's: the algorithm), so that runs of one algorithm under
+    different settings, linked side by side into one directory, stay apart."""
     config, seeds = load_run_config(run_dir)
     base = trainer = Trainer(config)
-    algo = config.algo
+    algo = run_dir.name
     if fire_where_could:  # a copy, so that no compiled program of the trainer's sees the wrapper
         trainer = copy.copy(trainer)
         trainer.agent = FireWhereCould(trainer.agent, trainer.env)
@@ -154,6 +173,8 @@ def table(results: dict[str, dict]) -> list[str]:
         ("fires where it could", "fire_if_could", ".0%"),
         ("could, of its shots", "could_if_fire", ".0%"),
         ("where it could: Q(fire at the centre) > its greedy Q", "prefer_aimed", ".0%"),
+        ("where it could and fired: what a hit pays", "pays_fired", ".2f"),
+        ("where it could and held: what a hit would pay", "pays_held", ".2f"),
     ]
     rows += [("targets destroyed", "destroyed", ".2f"), ("all destroyed", "ended", ".0%")]
     for label, key, fmt in rows:
