@@ -41,6 +41,9 @@ def test_the_scripted_controller_fires_exactly_where_it_could():
     np.testing.assert_allclose(out["fire_if_could"][fired], 1.0)
     np.testing.assert_allclose(out["could_if_fire"][fired], 1.0)
     np.testing.assert_allclose(out["miss"] + out["fratricide"], 0.0)
+    # every shot of the controller is a chance, so what its hits paid is its hit reward
+    paid = out["pays_fired"] * out["kind_fire"] * out["steps"]  # per agent, as r_hit
+    np.testing.assert_allclose(paid, out["r_hit"], rtol=1e-4, atol=1e-5)
 
 
 def test_fire_where_could_fires_exactly_where_the_controller_would():
