@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs_jax import HybridAction
+from envs_jax.engagement import REWARD_TERMS
 from envs_jax.engagement_rewards import hit_reward
 from envs_jax.fire import HIT
 from envs_jax.scripted import FIRE, os_scripted_action
@@ -44,22 +45,17 @@ from pdgn_jax.driver.runner import load_run_config
 from pdgn_jax.learner.agents import ParamAgent
 from pdgn_jax.learner.trainer import Trainer
 
-TERMS = (
-    "r_orientation",
-    "r_approach",
-    "r_collision",
-    "r_clearance",
-    "r_hit",
-    "r_fratricide",
-    "r_miss",
-    "r_coordinated",
-)
+TERMS = REWARD_TERMS  # Table 1, as info["r_*"]
 OUTCOMES = ("hit", "fratricide", "miss")  # info["fire_outcome"] 1, 2, 3
 
 
 def play(trainer: Trainer, agent, keys) -> dict:
     """Per-episode numbers (leading [E]) of the greedy policy."""
     env = trainer.env
+
+    def ratio(num, den):
+        """Σ num / Σ den, 0 where den is empty: a share, or a mean over den's agent-steps."""
+        return jnp.sum(num) / jnp.maximum(jnp.sum(den), 1)
 
     def episode(key):
         traj, _, reward, extra = trainer.rollout(agent, key, 0.0, True, record=True)
@@ -74,9 +70,9 @@ def play(trainer: Trainer, agent, keys) -> dict:
         )  # [T, N, 2]: the post-step assignment's target, where the approach term measures D
         dist = jnp.linalg.norm(state.agent_pos - target, axis=-1)
         counted = assigned & rows
-        out["D"] = jnp.sum(dist * counted) / jnp.maximum(jnp.sum(counted), 1)
+        out["D"] = ratio(dist * counted, counted)
         near = counted & (dist <= env.config.hit_range)
-        out["in_range"] = jnp.sum(near) / jnp.maximum(jnp.sum(counted), 1)
+        out["in_range"] = ratio(near, counted)
         steps = jnp.sum(alive) * env.num_agents
         for k, name in enumerate(env.kind_names):
             out[f"kind_{name}"] = jnp.sum((traj.kind == k) & rows) / steps
@@ -91,11 +87,11 @@ def play(trainer: Trainer, agent, keys) -> dict:
             aimed = traj.param.at[..., FIRE].set(scripted.param[..., FIRE])  # φ: the centre
             q_aimed = trainer.agent.q_values(agent.critic, traj.obs, aimed)[..., FIRE]
             prefer = (q_aimed > jnp.max(q, -1)) & could & rows
-            out["prefer_aimed"] = jnp.sum(prefer) / jnp.maximum(jnp.sum(could & rows), 1)
+            out["prefer_aimed"] = ratio(prefer, could & rows)
         could, fired = could & rows, (traj.kind == FIRE) & rows
         out["could"] = jnp.sum(could) / steps
-        out["fire_if_could"] = jnp.sum(fired & could) / jnp.maximum(jnp.sum(could), 1)
-        out["could_if_fire"] = jnp.sum(fired & could) / jnp.maximum(jnp.sum(fired), 1)
+        out["fire_if_could"] = ratio(fired & could, could)
+        out["could_if_fire"] = ratio(fired & could, fired)
         # what a hit would pay there (Table 1's azimuth-diversity reward, the assigned target)
         pays = jax.vmap(
             lambda st: hit_reward(
@@ -109,7 +105,7 @@ def play(trainer: Trainer, agent, keys) -> dict:
             )
         )(extra["state"])
         for name, where in (("pays_fired", could & fired), ("pays_held", could & ~fired)):
-            out[name] = jnp.sum(pays * where) / jnp.maximum(jnp.sum(where), 1)
+            out[name] = ratio(pays * where, where)
         out["steps"] = jnp.sum(alive)
         out["destroyed"] = jnp.sum(info["targets_destroyed"] * alive)
         out["ended"] = ~alive[-1] | jnp.any(info["terminated"])
@@ -134,6 +130,14 @@ class FireWhereCould:
         return HybridAction(kind=kind, param=action.param.at[:, FIRE].set(aim)), kind
 
 
+def with_trigger(trainer: Trainer) -> Trainer:
+    """A copy of `trainer` whose agent is FireWhereCould of its own (a copy, so that no compiled
+    program of the original trainer's sees the wrapper)."""
+    trainer = copy.copy(trainer)
+    trainer.agent = FireWhereCould(trainer.agent, trainer.env)
+    return trainer
+
+
 def measure(run_dir: Path, episodes: int, fire_where_could: bool = False) -> tuple[str, dict]:
     """(the run's name, {name: f[seeds]}): each seed's mean over its episodes. The name is the
     run directory's (an experiment's: the algorithm), so that runs of one algorithm under
@@ -141,15 +145,14 @@ def measure(run_dir: Path, episodes: int, fire_where_could: bool = False) -> tup
     config, seeds = load_run_config(run_dir)
     base = trainer = Trainer(config)
     algo = run_dir.name
-    if fire_where_could:  # a copy, so that no compiled program of the trainer's sees the wrapper
-        trainer = copy.copy(trainer)
-        trainer.agent = FireWhereCould(trainer.agent, trainer.env)
+    if fire_where_could:
+        trainer = with_trigger(trainer)
         algo += " + fire where it could"
     run = jax.jit(lambda agent, keys: play(trainer, agent, keys))
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(episodes))
     per_seed = []
     for seed in seeds:
-        agent, _ = restore_agent(run_dir, base, seeds, seed)  # the scripted one: its key
+        agent, _ = restore_agent(run_dir, base, seeds, seed)  # os-scripted too: its checkpoint
         per_seed.append({k: float(np.mean(v)) for k, v in jax.device_get(run(agent, keys)).items()})
     return algo, {k: np.array([s[k] for s in per_seed]) for k in per_seed[0]}
 
@@ -177,14 +180,9 @@ def table(results: dict[str, dict]) -> list[str]:
         ("where it could and held: what a hit would pay", "pays_held", ".2f"),
     ]
     rows += [("targets destroyed", "destroyed", ".2f"), ("all destroyed", "ended", ".0%")]
-    for label, key, fmt in rows:
-        if any(key not in results[a] for a in algos):  # learners without a critic of x
-            cells = [_cell(results[a][key], fmt) if key in results[a] else "–" for a in algos]
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
-            continue
-        lines.append(
-            f"| {label} | " + " | ".join(_cell(results[a][key], fmt) for a in algos) + " |"
-        )
+    for label, key, fmt in rows:  # "–": a number the run has not (no critic of x)
+        cells = [_cell(results[a][key], fmt) if key in results[a] else "–" for a in algos]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
 
 

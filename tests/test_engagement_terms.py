@@ -1,7 +1,6 @@
 """benchmarks/engagement_terms.py: the per-term decomposition of an engagement episode adds up to
 the trainer's episode reward, and its shares are shares of the same agent-steps."""
 
-import copy
 import sys
 from pathlib import Path
 
@@ -47,9 +46,9 @@ def test_the_scripted_controller_fires_exactly_where_it_could():
 
 
 def test_fire_where_could_fires_exactly_where_the_controller_would():
-    trainer = copy.copy(Trainer(resolve("engagement", "pdgn", "smoke")))
-    agent = jax.jit(trainer.agent.init)(jax.random.PRNGKey(0))
-    trainer.agent = engagement_terms.FireWhereCould(trainer.agent, trainer.env)
+    plain = Trainer(resolve("engagement", "pdgn", "smoke"))
+    agent = jax.jit(plain.agent.init)(jax.random.PRNGKey(0))
+    trainer = engagement_terms.with_trigger(plain)
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(4))
     out = jax.device_get(jax.jit(lambda a, k: engagement_terms.play(trainer, a, k))(agent, keys))
     assert out["could"].sum() > 0
