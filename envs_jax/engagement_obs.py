@@ -67,13 +67,13 @@ def observe(config, state, neighbors, mask) -> jax.Array:
     )
 
     ego_frame = c.obs_frame == "ego"
-    cos, sin = jnp.cos(state.agent_heading)[:, None], jnp.sin(state.agent_heading)[:, None]
 
     def rows(rel, speed, heading, radius, present, turn=ego_frame, moving=None):
         """rel f[N, R, 2], speed/heading/radius f[N, R] or broadcastable -> f[N, R, 5]; `turn`:
         into the ego frame (headings only where `moving`, default everywhere)."""
         shape = rel.shape[:2]
-        if turn:
+        if turn:  # the world frame computes no trigonometry
+            cos, sin = jnp.cos(state.agent_heading)[:, None], jnp.sin(state.agent_heading)[:, None]
             x, y = rel[..., 0], rel[..., 1]
             rel = jnp.stack([cos * x + sin * y, cos * y - sin * x], axis=-1)
             relative = jnp.broadcast_to(heading, shape) - state.agent_heading[:, None]

@@ -230,18 +230,23 @@ def test_terminated_state_keeps_stepping_finitely():
 # OBSERVATION -------------------------------------------------------------------------------------
 
 
-def test_observation_rows_by_hand():
+def _rows_state(heading0: float):
+    """Three agents near (10, 10), two targets, two obstacles; agent 0 heading `heading0`."""
     s = make_state(
         agents={0: (10.0, 10.0), 1: (11.0, 10.0), 2: (10.0, 12.0)},
-        heading=[0.5, -1.0, 3.0, 0, 0, 0],
+        heading=[heading0, -1.0, 3.0, 0, 0, 0],
         speed=[6.0, 8.0, 5.0, 5, 5, 5],
         targets=[(20.0, 10.0), (10.0, 30.0)],
         target_vel=jnp.array([[0.0, 2.0], [0.0, 0.0]]),
         assignment=jnp.array([0, 0, 0, 1, 1, 1]),
     )
-    s = s.replace(
+    return s.replace(
         obstacle_pos=jnp.array([[10.0, 5.0], [4.0, 10.0]]), obstacle_radius=jnp.array([1.0, 3.0])
     )
+
+
+def test_observation_rows_by_hand():
+    s = _rows_state(0.5)
     nb, mask = ENV.graph(s)
     obs_fn = jax.jit(lambda s, nb, mask: observe(ENV.config, s, nb, mask))
     obs = np.asarray(obs_fn(s, nb, mask))
@@ -266,17 +271,7 @@ def test_observation_rows_by_hand():
 
 def test_the_ego_frame_observation_by_hand():
     """obs_frame="ego": agent 0 faces +y (θ = π/2), so world (x, y) reads (y, −x): ahead, left."""
-    s = make_state(
-        agents={0: (10.0, 10.0), 1: (11.0, 10.0), 2: (10.0, 12.0)},
-        heading=[math.pi / 2, -1.0, 3.0, 0, 0, 0],
-        speed=[6.0, 8.0, 5.0, 5, 5, 5],
-        targets=[(20.0, 10.0), (10.0, 30.0)],
-        target_vel=jnp.array([[0.0, 2.0], [0.0, 0.0]]),
-        assignment=jnp.array([0, 0, 0, 1, 1, 1]),
-    )
-    s = s.replace(
-        obstacle_pos=jnp.array([[10.0, 5.0], [4.0, 10.0]]), obstacle_radius=jnp.array([1.0, 3.0])
-    )
+    s = _rows_state(math.pi / 2)
     nb, mask = ENV.graph(s)
     ego = dataclasses.replace(ENV.config, obs_frame="ego")
     rows = np.asarray(observe(ego, s, nb, mask))[0].reshape(13, 5)
