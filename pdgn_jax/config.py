@@ -23,6 +23,9 @@ FIXED_POLICIES = tuple(a for a in TRAINABLE if not ALGORITHMS[a].learns)  # eval
 # Algorithms that exist for one env only: checked in validate, so `train` refuses them before it
 # writes a run directory (the Olfati–Saber controller steers the engagement env's UAVs).
 ALGO_ENVS = {a: ALGORITHMS[a].envs for a in TRAINABLE if ALGORITHMS[a].envs}
+# the env controllers an ε event may follow (explore_guide), and the agents that can follow one
+GUIDES = tuple(a for a in TRAINABLE if ALGORITHMS[a].agent == "scripted")
+GUIDED = tuple(a for a in TRAINABLE if ALGORITHMS[a].agent == "param")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +71,13 @@ class TrainConfig:
     eps_start: float = 1.0
     eps_decay: float = 2e-4
     eps_end: float = 0.1
+    # "" (SPEC §4): an ε event draws the kind and parameters uniformly. A fixed controller of
+    # the env (GUIDES: os-scripted, still, nearest-landmark): an ε event takes that controller's
+    # kind and parameters for the agent with probability explore_guide_share, else the uniform
+    # ones; the replay then holds the controller's actions to learn from (the paper has no
+    # such thing; pdgn, pdgn-r and pdqn only). docs/diagnosis-engagement.md
+    explore_guide: str = ""
+    explore_guide_share: float = 0.5
 
     # P-DGN (§3.4): relation kernels, TRR
     trr_lambda: float = 0.03  # λ; pdgn-r forces 0
@@ -126,7 +136,8 @@ class TrainConfig:
 
         Rules: every float finite; lr_critic, lr_actor, lr_kappa, reward_scale > 0; lr_*_power,
         max_grad_norm (0 disables), trr_lambda, mean_reg, eps_decay, param_out_init_std,
-        q_out_init_std, ou_theta, ou_sigma >= 0; eps_start, eps_end in [0, 1]; 0 < gamma < 1;
+        q_out_init_std, ou_theta, ou_sigma >= 0; eps_start, eps_end, explore_guide_share in [0, 1];
+        explore_guide a controller of the env (GUIDES) on pdgn, pdgn-r or pdqn; 0 < gamma < 1;
         0 < tau, tau_actor <= 1; log_std_min < log_std_max; counts and widths >= 1 (warmup_episodes,
         warmup_transitions, final_eval_episodes, n_conv >= 0; dqn_bins >= 2; conv_hidden divisible
         by n_heads); warmup_transitions <= buffer_size (else no update ever starts);
@@ -185,6 +196,7 @@ class TrainConfig:
             "eps_start": (0.0, 1.0, True),  # probabilities
             "eps_end": (0.0, 1.0, True),
             "eps_decay": (0.0, math.inf, True),
+            "explore_guide_share": (0.0, 1.0, True),
             "tau": (0.0, 1.0, False),
         }
         for name, (low, high, closed) in bounds.items():
@@ -204,6 +216,8 @@ class TrainConfig:
             )
         if len({len(row) for row in self.param_init_weights}) > 1:
             raise ConfigError("param_init_weights: every row must have the same length (obs_dim)")
+        if self.explore_guide:
+            self._validate_guide()
         if self.algo == "bester-pdqn" and self.multipass:
             raise ConfigError("bester-pdqn is single-pass; the multi-pass agent is bester-mpdqn")
         if self.conv_hidden % self.n_heads:
@@ -211,6 +225,20 @@ class TrainConfig:
         if self.log_std_min >= self.log_std_max:
             raise ConfigError(
                 f"log_std_min={self.log_std_min} must be < log_std_max={self.log_std_max}"
+            )
+
+    def _validate_guide(self) -> None:
+        guide = self.explore_guide
+        if guide not in GUIDES:
+            raise ConfigError(f"explore_guide={guide!r}; valid: a controller, {', '.join(GUIDES)}")
+        envs = ALGO_ENVS.get(guide)
+        if envs and self.env not in envs:
+            raise ConfigError(
+                f"explore_guide={guide} steers env {' or '.join(envs)}, not {self.env!r}"
+            )
+        if self.algo not in GUIDED:
+            raise ConfigError(
+                f"explore_guide is for {', '.join(GUIDED)} (their ε events), not {self.algo}"
             )
 
     # derived (per algorithm) settings

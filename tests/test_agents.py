@@ -234,6 +234,40 @@ def test_epsilon_greedy(setup):
     assert abs(agree - (0.7 + 0.3 / env.num_kinds)) < 0.04
 
 
+def test_a_guided_epsilon_event_takes_the_controllers_action(setup):
+    """explore_guide: an ε event takes the controller's kind and parameters with probability
+    explore_guide_share (at 1: every agent's action is the controller's), else the uniform
+    draws, which are the unguided agent's own; greedy and ε = 0 actions are the unguided ones."""
+    from envs_jax.spread_scripted import nearest_landmark_action
+
+    config, env, plain, state = setup
+    obs, env_state = env.reset(jax.random.PRNGKey(7))
+    nb, mask = env.graph(env_state)
+    guide = nearest_landmark_action(env, env_state)
+
+    def agent(share):
+        sets = dict(explore_guide="nearest-landmark", explore_guide_share=share)
+        return ParamAgent(dataclasses.replace(config, **sets), env)
+
+    def act(agent, keys, eps, greedy=False):
+        one = partial(agent.act, state, obs, nb, mask, env_state, epsilon=eps, greedy=greedy)
+        return jax.jit(jax.vmap(lambda k: one(key=k)[0]))(keys)
+
+    keys = jax.random.split(jax.random.PRNGKey(8), 400)
+    always = act(agent(1.0), keys, 1.0)
+    np.testing.assert_array_equal(always.kind, np.broadcast_to(guide.kind, always.kind.shape))
+    np.testing.assert_array_equal(always.param, np.broadcast_to(guide.param, always.param.shape))
+    half, uniform = act(agent(0.5), keys, 1.0), act(plain, keys, 1.0)
+    took = np.all(np.asarray(half.param) == np.asarray(guide.param), axis=-1)
+    assert abs(took.mean() - 0.5) < 0.04
+    np.testing.assert_array_equal(half.param[~took], uniform.param[~took])
+    np.testing.assert_array_equal(half.kind[~took], uniform.kind[~took])
+    for eps, greedy in ((0.0, False), (0.0, True)):
+        guided, own = act(agent(1.0), keys[:8], eps, greedy), act(plain, keys[:8], eps, greedy)
+        np.testing.assert_array_equal(guided.param, own.param)
+        np.testing.assert_array_equal(guided.kind, own.kind)
+
+
 def test_dqn_action_set_and_hybrid_mapping():
     config = resolve("spread", "dqn", "smoke")
     env = make_env(config)

@@ -40,6 +40,9 @@ def smoke(**sets) -> TrainConfig:
         ("policy_hidden=16,0", "policy_hidden=(16, 0): every layer width must be >= 1"),
         ("dqn_bins=1", "dqn_bins=1 must be >= 2"),
         ("warmup_episodes=-1", "warmup_episodes=-1 must be >= 0"),
+        ("explore_guide_share=1.5", "explore_guide_share=1.5 must be >= 0.0 and <= 1.0"),
+        ("explore_guide=pdqn", "explore_guide='pdqn'; valid: a controller, os-scripted, still"),
+        ("explore_guide=os-scripted", "explore_guide=os-scripted steers env engagement, not"),
     ],
 )
 def test_nonsense_settings_are_refused(setting, needle):
@@ -72,6 +75,12 @@ def test_edge_values_are_accepted():
     c = smoke(eps_start=1.0, eps_end=0.0, eps_decay=0.0, max_grad_norm=0.0, trr_lambda=0.0)
     assert (c.eps_end, c.max_grad_norm, c.trr_lambda) == (0.0, 0.0, 0.0)
     assert smoke(lr_actor_power=0.0, tau=1.0, n_conv=0).tau == 1.0
+
+
+def test_only_the_parametrised_agents_follow_a_guide():
+    with pytest.raises(ConfigError, match="explore_guide is for pdgn, pdgn-r, pdqn .*, not dqn"):
+        resolve("spread", "dqn", "smoke", {"explore_guide": "nearest-landmark"})
+    assert resolve("engagement", "pdqn", "smoke", {"explore_guide": "os-scripted"}).explore_guide
 
 
 def test_os_scripted_needs_engagement_before_a_run_dir_exists(tmp_path, capsys):

@@ -88,6 +88,8 @@ class ParamAgent:
         # TRR is a term of the loss only with λ > 0 and attention to regularise; otherwise it is
         # neither computed nor logged as a number (NaN), so P-DGN-R shows no fake zero loss.
         self.uses_trr = switched_on(config.trr_weight, 0.0) and config.relation_kernels > 0
+        # explore_guide: a fixed controller whose action an ε event may take (exploration.py)
+        self.guide = controller(config.explore_guide) if config.explore_guide else None
 
     # shapes of one graph, for init
     def _dummy(self):
@@ -145,13 +147,21 @@ class ParamAgent:
         return self.critic.apply(critic_params, obs, self.normalise(x))
 
     def act(self, state, obs, neighbors, mask, env_state, key, epsilon, greedy: bool):
-        del env_state
         k_sample, k_explore = jax.random.split(key)
         x, _ = self.parameters(state.actor, obs, neighbors, mask, None if greedy else k_sample)
         kind = jnp.argmax(self.q_values(state.critic, obs, x), axis=-1).astype(jnp.int32)
         if not greedy:
+            guide = None if self.guide is None else self.guide(self.env, env_state, k_explore)
             kind, x = epsilon_greedy(
-                k_explore, epsilon, kind, x, self.num_kinds, self.low, self.high
+                k_explore,
+                epsilon,
+                kind,
+                x,
+                self.num_kinds,
+                self.low,
+                self.high,
+                guide,
+                self.config.explore_guide_share,
             )
         return HybridAction(kind=kind, param=x), kind
 
@@ -336,6 +346,14 @@ CONTROLLERS = {
 }
 
 
+def controller(name: str):
+    """The fixed controller `name` of CONTROLLERS: function(env, env_state, key) -> HybridAction."""
+    import importlib
+
+    module, function = CONTROLLERS[name]
+    return getattr(importlib.import_module(module), function)
+
+
 class ScriptedAgent:
     """A fixed controller of an env (CONTROLLERS: engagement's Olfati–Saber law, spread's stand
     still and nearest-landmark push), as an algorithm that never learns, so it runs through the
@@ -343,11 +361,8 @@ class ScriptedAgent:
     pdgn_jax/algorithms.py) before a run directory exists."""
 
     def __init__(self, config: TrainConfig, env):
-        import importlib
-
-        module, name = CONTROLLERS[config.algo]
         self.config, self.env = config, env
-        self.policy = getattr(importlib.import_module(module), name)
+        self.policy = controller(config.algo)
 
     def init(self, key: jax.Array) -> ScriptedState:
         del key
