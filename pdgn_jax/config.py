@@ -147,9 +147,7 @@ class TrainConfig:
         """
         if self.algo not in ALGOS:
             raise ConfigError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
-        envs = ALGO_ENVS.get(self.algo)
-        if envs and self.env not in envs:
-            raise ConfigError(f"algo {self.algo} needs env {' or '.join(envs)}, not {self.env!r}")
+        self._check_env(self.algo, f"algo {self.algo}")
         choices = {
             "lr_schedule": ("robbins_monro", "constant"),
             "trr_target": ("online", "target"),
@@ -227,15 +225,17 @@ class TrainConfig:
                 f"log_std_min={self.log_std_min} must be < log_std_max={self.log_std_max}"
             )
 
+    def _check_env(self, algo: str, what: str) -> None:
+        """An algorithm bound to some envs (ALGO_ENVS) only on one of them."""
+        envs = ALGO_ENVS.get(algo)
+        if envs and self.env not in envs:
+            raise ConfigError(f"{what} needs env {' or '.join(envs)}, not {self.env!r}")
+
     def _validate_guide(self) -> None:
         guide = self.explore_guide
         if guide not in GUIDES:
             raise ConfigError(f"explore_guide={guide!r}; valid: a controller, {', '.join(GUIDES)}")
-        envs = ALGO_ENVS.get(guide)
-        if envs and self.env not in envs:
-            raise ConfigError(
-                f"explore_guide={guide} steers env {' or '.join(envs)}, not {self.env!r}"
-            )
+        self._check_env(guide, f"explore_guide={guide}")
         if self.algo not in GUIDED:
             raise ConfigError(
                 f"explore_guide is for {', '.join(GUIDED)} (their ε events), not {self.algo}"

@@ -42,7 +42,10 @@ def smoke(**sets) -> TrainConfig:
         ("warmup_episodes=-1", "warmup_episodes=-1 must be >= 0"),
         ("explore_guide_share=1.5", "explore_guide_share=1.5 must be >= 0.0 and <= 1.0"),
         ("explore_guide=pdqn", "explore_guide='pdqn'; valid: a controller, os-scripted, still"),
-        ("explore_guide=os-scripted", "explore_guide=os-scripted steers env engagement, not"),
+        (
+            "explore_guide=os-scripted",
+            "explore_guide=os-scripted needs env engagement, not 'spread'",
+        ),
     ],
 )
 def test_nonsense_settings_are_refused(setting, needle):
