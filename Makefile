@@ -18,7 +18,7 @@ ARGS   ?=
 
 .PHONY: install test test-slow lint train experiment ladder report render bench-env bench-train \
 	bench-step-schedule bench-engagement-paper install-peers install-torch install-cuda \
-	install-original constraints clean FORCE
+	install-original install-hybrid constraints clean FORCE
 
 # The venv is (re)built when it is missing, when the project's requirements change, and when it
 # runs another Python (major.minor) than the one wanted: PYTHON's when given (`make install
@@ -141,6 +141,19 @@ $(ORIG_STAMP): benchmarks/pamdp_original_requirements.txt
 	touch $(ORIG_STAMP)
 
 install-original: $(ORIG_STAMP)
+
+# Their agent on our env (benchmarks/pamdp_our_env.py, `pamdp_original.py train --our-env`): the
+# project (jax, NumPy 2) and what their code needs (torch CPU, gym 0.26.2) in one venv of its own.
+HYBRID_VENV  ?= .venv-hybrid
+HYBRID_PY    := $(HYBRID_VENV)/bin/python
+HYBRID_STAMP := $(HYBRID_VENV)/.installed
+$(HYBRID_STAMP): benchmarks/pamdp_hybrid_requirements.txt pyproject.toml constraints.txt
+	test -x $(HYBRID_PY) || $(PYTHON) -m venv $(HYBRID_VENV)
+	$(HYBRID_PY) -m pip install -q --upgrade pip
+	$(HYBRID_PY) -m pip install -c constraints.txt -e . -r benchmarks/pamdp_hybrid_requirements.txt
+	touch $(HYBRID_STAMP)
+
+install-hybrid: $(HYBRID_STAMP)
 
 # The CUDA build of the pinned jax, for an NVIDIA GPU (docs/gpu.md); kept out of install and test.
 # jax[cuda12] under constraints.txt is jax[cuda12]==the pinned version: the extra pins its

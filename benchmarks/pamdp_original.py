@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import json
 import math
 import os
@@ -52,6 +53,10 @@ AGENTS = {"mpdqn": ALGO, "pdqn": "original-pdqn"}
 VARIANTS = {
     "--act-after-update": ("act_after_update", "act-after"),  # a_{t+1} after learning from t
     "--time-limit-bootstraps": ("time_limit_bootstraps", "tl-boot"),  # Platform's t = 200
+    # the env-side ablations: their agent and loop on our Platform, float32 / float64
+    # (benchmarks/pamdp_our_env.py; needs the hybrid venv, make install-hybrid)
+    "--our-env": ("our_env", "our-env"),
+    "--our-env64": ("our_env64", "our-env64"),
 }
 # experiments/bester_protocol.py COMMON: the evaluation of our `paper` preset, matched here
 PROTOCOL = {"episodes": 20_000, "eval_every": 500, "eval_episodes": 20, "final_eval_episodes": 1000}
@@ -298,6 +303,22 @@ class _Quiet:
         sys.stdout = self._stdout
 
 
+def domain_class(variant: dict):
+    """Domain, or with --our-env / --our-env64 one whose envs are ours
+    (benchmarks/pamdp_our_env.py, imported only then: it needs jax)."""
+    if not (variant.get("our_env") or variant.get("our_env64")):
+        return Domain
+    import importlib.util
+
+    if importlib.util.find_spec("jax") is None or importlib.util.find_spec("envs_jax") is None:
+        raise Problem(
+            "--our-env needs jax and envs_jax beside torch: the hybrid venv (make install-hybrid)"
+        )
+    from pamdp_our_env import OurDomain
+
+    return functools.partial(OurDomain, x64=bool(variant.get("our_env64")))
+
+
 def episode(domain: Domain, agent, learn: bool, reward_scale: float, variant: dict | None = None):
     """One episode as their run script's loop (learn) or their evaluate() (greedy) runs it:
     a_{t+1} is chosen before agent.step learns from transition t, and Platform's time limit is
@@ -462,6 +483,10 @@ def train(args) -> int:
     except BlockingIOError:
         raise Problem(f"{out} is in use by another process (run.lock)") from None
     variant = {key: True for flag, (key, _) in VARIANTS.items() if getattr(args, key)}
+    if variant.get("our_env") and variant.get("our_env64"):
+        raise Problem("--our-env and --our-env64: one env at a time")
+    if (variant.get("our_env") or variant.get("our_env64")) and args.env != "platform":
+        raise Problem(f"--our-env: only platform's env of ours is wired here, not {args.env}")
     if variant.get("time_limit_bootstraps") and TIME_LIMIT[args.env] is None:
         raise Problem(f"--time-limit-bootstraps: {args.env} has no time limit of gym's")
     config = run_config(args.env, [args.seed], opts, protocol, variant)
@@ -491,7 +516,7 @@ def train(args) -> int:
         print(f"{args.env} seed {args.seed}: resuming at episode {first}", flush=True)
     else:
         np.random.seed(args.seed)  # their run script's global seed
-        domain = Domain(args.env, args.seed, opts)
+        domain = domain_class(variant)(args.env, args.seed, opts)
         agent = domain.make_agent(args.seed)
         agent.loss_func = RecordingLoss(agent.loss_func)
         first, final, elapsed = 0, {}, 0.0

@@ -96,3 +96,22 @@ def test_install_original_builds_its_own_venv_and_install_never_does(tmp_path):
         plain = dry_install(tmp_path / "new", f"ORIG_VENV={orig}") if target == "install" else ""
         plain += make_install(tmp_path / "new", f"ORIG_VENV={orig}", target=target).stdout
         assert str(orig) not in plain and "pamdp_original" not in plain and "torch" not in plain
+
+
+def test_install_hybrid_builds_its_own_venv_and_install_never_does(tmp_path):
+    """The venv of their agent on our env (the project under constraints.txt, torch, gym 0.26) is
+    its own target and folder; the default install and the test suite never touch it."""
+    hybrid = tmp_path / "hybrid"
+    done = make_install(tmp_path / "venv", f"HYBRID_VENV={hybrid}", target="install-hybrid")
+    out = done.stdout + done.stderr
+    assert done.returncode == 0, out
+    want = "-m pip install -c constraints.txt -e . -r benchmarks/pamdp_hybrid_requirements.txt"
+    assert f"{hybrid}/bin/python {want}" in out
+    requirements = (REPO / "benchmarks" / "pamdp_hybrid_requirements.txt").read_text()
+    assert "torch==" in requirements and "gym==0.26.2" in requirements
+    for target in ("install", "test"):
+        plain = (
+            dry_install(tmp_path / "new", f"HYBRID_VENV={hybrid}") if target == "install" else ""
+        )
+        plain += make_install(tmp_path / "new", f"HYBRID_VENV={hybrid}", target=target).stdout
+        assert str(hybrid) not in plain and "pamdp_hybrid" not in plain and "torch" not in plain

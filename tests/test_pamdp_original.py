@@ -156,3 +156,36 @@ def test_their_pdqn_runs_under_its_own_name(script):
     assert config["algo"] == "original-pdqn"
     assert script.algo_name({"act_after_update": True}, "pdqn") == "original-pdqn-act-after"
     assert report.display_name("original-pdqn") == "P-DQN (original code)"
+
+
+def test_our_platform_speaks_the_raw_envs_interface_and_survives_a_checkpoint():
+    """benchmarks/pamdp_our_env.py's OurPlatform, what their loop steps with --our-env: reset and
+    step as the raw gym-platform env's (obs f32[9] = our observation, the sub-step count), only
+    the chosen kind's parameter acts, and a pickled copy goes on exactly as the original does."""
+    import pickle
+
+    import jax
+
+    from envs_jax.platform import Platform
+
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        from pamdp_our_env import OurPlatform
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    env = OurPlatform(seed=3, x64=False, action_space=None)
+    obs, steps = env.reset()
+    ours = Platform()
+    _, state = ours.reset(jax.random.PRNGKey(0))
+    assert steps == 0 and obs.shape == (9,)
+    # OurPlatform's reset is jitted, this one eager: XLA may round one feature an ulp apart
+    np.testing.assert_allclose(obs, np.asarray(ours.observe(state)[0]), rtol=1e-6)
+    hop = (1, [np.array([-5.0]), np.array([500.0]), np.array([-5.0])])
+    (o1, n1), r1, t1, _ = env.step(hop)
+    assert o1.shape == (9,) and n1 > 1 and isinstance(r1, float) and t1 in (False, True)
+    copy = pickle.loads(pickle.dumps(env))
+    other = (1, [np.array([30.0]), np.array([500.0]), np.array([0.0])])  # the others changed
+    for _ in range(5):
+        a, b = env.step(hop), copy.step(other)
+        np.testing.assert_array_equal(a[0][0], b[0][0])
+        assert a[1:3] == b[1:3] and a[0][1] == b[0][1] and env.success == copy.success
