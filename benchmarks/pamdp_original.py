@@ -57,6 +57,9 @@ VARIANTS = {
     # (benchmarks/pamdp_our_env.py; needs the hybrid venv, make install-hybrid)
     "--our-env": ("our_env", "our-env"),
     "--our-env64": ("our_env64", "our-env64"),
+    # the agent-side one: our bester-mpdqn agent in their loop, replay and env
+    # (benchmarks/pamdp_our_agent.py; the hybrid venv too)
+    "--our-agent": ("our_agent", "our-agent"),
 }
 # experiments/bester_protocol.py COMMON: the evaluation of our `paper` preset, matched here
 PROTOCOL = {"episodes": 20_000, "eval_every": 500, "eval_episodes": 20, "final_eval_episodes": 1000}
@@ -319,6 +322,22 @@ def domain_class(variant: dict):
     return functools.partial(OurDomain, x64=bool(variant.get("our_env64")))
 
 
+def our_agent(seed: int, opts: dict):
+    """--our-agent: our bester-mpdqn agent behind their agent's interface
+    (benchmarks/pamdp_our_agent.py, imported only then: it needs jax)."""
+    import importlib.util
+
+    if importlib.util.find_spec("pdgn_jax") is None:
+        raise Problem(
+            "--our-agent needs pdgn_jax beside torch: the hybrid venv (make install-hybrid)"
+        )
+    if opts.get("_algo", "mpdqn") != "mpdqn":
+        raise Problem("--our-agent: our MP-DQN only (no --algo pdqn)")
+    from pamdp_our_agent import OurAgent
+
+    return OurAgent(seed, opts)
+
+
 def episode(domain: Domain, agent, learn: bool, reward_scale: float, variant: dict | None = None):
     """One episode as their run script's loop (learn) or their evaluate() (greedy) runs it:
     a_{t+1} is chosen before agent.step learns from transition t, and Platform's time limit is
@@ -518,6 +537,8 @@ def train(args) -> int:
         np.random.seed(args.seed)  # their run script's global seed
         domain = domain_class(variant)(args.env, args.seed, opts)
         agent = domain.make_agent(args.seed)
+        if variant.get("our_agent"):
+            agent = our_agent(args.seed, opts)
         agent.loss_func = RecordingLoss(agent.loss_func)
         first, final, elapsed = 0, {}, 0.0
     write_json(out / "config.json", config)

@@ -5,8 +5,8 @@
 #   benchmarks/pamdp_original_runs.sh "orig platform 0" "orig goal 0" "ours platform" ...
 # "orig ENV SEED [STOP [FLAG]]": cycraig/MP-DQN's MP-DQN, 20 000 episodes (or up to episode STOP,
 #   0 = all, to go on later) -> runs/pamdp-original/ENV/seed-SEED; FLAG an ablation of
-#   pamdp_original.py (--act-after-update, --time-limit-bootstraps; --our-env, --our-env64 run in
-#   .venv-hybrid, make install-hybrid) -> runs/pamdp-original/ENV-FLAG/
+#   pamdp_original.py (--act-after-update, --time-limit-bootstraps; --our-env, --our-env64 and
+#   --our-agent run in .venv-hybrid, make install-hybrid) -> runs/pamdp-original/ENV-FLAG/
 # "ours ENV": bester-mpdqn, paper preset, seeds 0-9 -> runs/ENV-paper/bester-mpdqn
 # Needs .venv (make install), .venv-orig (make install-original) and the checkouts in
 # MPDQN_REPO, GYM_PLATFORM_REPO, GYM_GOAL_REPO. Logs: runs/logs/.
@@ -24,7 +24,7 @@ for job in "$@"; do
       stop=${4:-0}
       [ "$stop" = 0 ] && stop=
       venv=.venv-orig
-      case "${5:-}" in --our-env*) venv=.venv-hybrid ;; esac  # their agent on our env: jax too
+      case "${5:-}" in --our-*) venv=.venv-hybrid ;; esac  # ours beside theirs: jax too
       /usr/bin/time -f "wall %e s" nice -n 10 $venv/bin/python benchmarks/pamdp_original.py \
         train --env "$2" --seed "$3" --out "$out" ${stop:+--stop-at "$stop"} ${5:-} \
         >> "runs/logs/orig-$name-$3.log" 2>&1 ;;

@@ -47,13 +47,15 @@ _ALL = (
     # cycraig/MP-DQN's own PyTorch code, run by benchmarks/pamdp_original.py into run directories
     # of our format (docs/pamdp-original.md): reported like any algorithm, never trained here;
     # its P-DQN (--algo pdqn), two ablations of its loop (--act-after-update,
-    # --time-limit-bootstraps) and its agent and loop on our env (--our-env, --our-env64)
+    # --time-limit-bootstraps), its agent and loop on our env (--our-env, --our-env64) and our
+    # agent in its loop (--our-agent)
     Algorithm("original-mpdqn", "MP-DQN (original code)", None),
     Algorithm("original-pdqn", "P-DQN (original code)", None),
     Algorithm("original-mpdqn-act-after", "MP-DQN (original, acting after the update)", None),
     Algorithm("original-mpdqn-tl-boot", "MP-DQN (original, time limit bootstraps)", None),
     Algorithm("original-mpdqn-our-env", "MP-DQN (original, on our env)", None),
     Algorithm("original-mpdqn-our-env64", "MP-DQN (original, on our env in float64)", None),
+    Algorithm("original-mpdqn-our-agent", "MP-DQN (ours, in the original's loop)", None),
 )
 ALGORITHMS = {a.name: a for a in _ALL}
 # what `pdgn train --algo` takes

@@ -1,0 +1,143 @@
+"""*Our* agent in their loop, on their env: the agent-side ablation of
+benchmarks/pamdp_original.py (`train --our-agent`; docs/pamdp-original.md).
+
+Not project code and not run on its own: `pamdp_original.py train` imports it with the flag.
+Their run script's loop, env, wrappers, ε schedule (their `end_episode`), replay memory (their
+`Memory`, sampled with their RandomState) and update timing (their `step`: one update per env
+step once 500 transitions are stored) drive our `bester-mpdqn` agent
+(pdgn_jax/learner/agents_bester.py, the `paper` preset's settings): its networks and their
+initialisation, its acting (`explore`: OU + ε, with JAX keys) and its update (jitted). So what
+differs from their run is our agent alone; what differs from our trainer's run is their loop
+around it. Needs the hybrid venv (make install-hybrid).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class OurAgent:
+    """Their agent's interface as their loop and evaluate() use it, over our BesterAgent."""
+
+    def __init__(self, seed: int, opts: dict):
+        self.seed, self.opts = seed, opts
+        self.epsilon, self.epsilon_final = 1.0, opts["epsilon_final"]
+        self.epsilon_initial, self.epsilon_steps = 1.0, opts["epsilon_steps"]
+        self.np_random = np.random.RandomState(seed)  # replay indices, as theirs
+        self.noise = True  # their evaluate() sets None: greedy, no OU
+        self._step, self._episode, self.loss_func = 0, 0, None
+        self._build()
+        import jax
+        from agents.memory.memory import Memory
+
+        self.state = self.agent.init(jax.random.PRNGKey(seed))
+        self.key = np.asarray(jax.random.key_data(jax.random.PRNGKey(seed + 7_777_777)))
+        self.replay_memory = Memory(opts["replay_memory_size"], (9,), (4,), next_actions=False)
+
+    def _build(self):
+        import jax
+
+        import envs_jax
+        from pdgn_jax.config import resolve
+        from pdgn_jax.learner.registry import make_agent
+        from pdgn_jax.learner.replay import Transition
+
+        config = resolve("platform", "bester-mpdqn", "paper")
+        for ours, theirs in (("batch_size", "batch_size"), ("gamma", "gamma")):
+            assert getattr(config, ours) == self.opts[theirs], (ours, theirs)
+        self.batch_size = config.batch_size
+        self.agent = make_agent(config, envs_jax.make("platform"))
+        self.Transition = Transition
+        self._explore = jax.jit(
+            lambda st, obs, k, e: self.agent.explore(st, obs, None, None, None, k, e)
+        )
+        self._greedy = jax.jit(
+            lambda st, obs, k: self.agent.act(st, obs, None, None, None, k, 0.0, True)[0]
+        )
+        self._update = jax.jit(self.agent.update)
+        self._from_env = jax.jit(self.agent.from_env)
+
+    def __getstate__(self):
+        import jax
+
+        keep = ("seed", "opts", "epsilon", "epsilon_final", "epsilon_initial", "epsilon_steps")
+        out = {k: self.__dict__[k] for k in keep}
+        out.update(
+            np_random=self.np_random,
+            noise=self.noise,
+            _step=self._step,
+            _episode=self._episode,
+            loss_func=self.loss_func,
+            key=self.key,
+            replay_memory=self.replay_memory,
+            state=jax.device_get(self.state),
+        )
+        return out
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._build()
+
+    def _next_key(self):
+        import jax
+
+        key, sub = jax.random.split(jax.random.wrap_key_data(self.key))
+        self.key = np.asarray(jax.random.key_data(key))
+        return sub
+
+    def start_episode(self):
+        pass
+
+    def end_episode(self):  # their PDQNAgent.end_episode: ε linear per episode
+        self._episode += 1
+        ep = self._episode
+        if ep < self.epsilon_steps:
+            frac = ep / self.epsilon_steps
+            self.epsilon = self.epsilon_initial - (self.epsilon_initial - self.epsilon_final) * frac
+        else:
+            self.epsilon = self.epsilon_final
+
+    def act(self, state):
+        """-> (kind, its parameters, all parameters), in [−1, 1] units as theirs."""
+        import jax.numpy as jnp
+
+        obs = jnp.asarray(state, jnp.float32)[None, :]
+        if self.noise is None and self.epsilon == 0.0:  # their evaluate()
+            action = self._greedy(self.state, obs, self._next_key())
+        else:
+            action, _, self.state = self._explore(
+                self.state, obs, self._next_key(), jnp.float32(self.epsilon)
+            )
+        kind = int(action.kind[0])
+        x = np.asarray(self._from_env(action.param))[0].astype(np.float32)
+        return kind, x[kind : kind + 1], x
+
+    def step(self, state, action, reward, next_state, next_action, terminal, time_steps=1):
+        kind, all_params = action
+        self._step += 1
+        flat = np.concatenate(([kind], all_params)).ravel()
+        self.replay_memory.append(state, flat, reward, next_state, terminal=terminal)
+        if self._step >= self.batch_size and self._step >= self.opts["initial_memory_threshold"]:
+            self._optimize()
+
+    def _optimize(self):
+        import jax.numpy as jnp
+
+        s, a, r, s2, t = self.replay_memory.sample(self.batch_size, random_machine=self.np_random)
+        kind = jnp.asarray(a[:, 0].astype(np.int32))[:, None]
+        param = self.agent.to_env(jnp.asarray(a[:, 1:], jnp.float32))[:, None, :]
+        b = s.shape[0]
+        batch = self.Transition(
+            obs=jnp.asarray(s, jnp.float32)[:, None, :],
+            action=kind,
+            kind=kind,
+            param=param,
+            neighbors=jnp.zeros((b, 1, 0), jnp.int32),
+            neighbor_mask=jnp.zeros((b, 1, 0), bool),
+            reward=jnp.asarray(r, jnp.float32).reshape(b, 1),
+            next_obs=jnp.asarray(s2, jnp.float32)[:, None, :],
+            terminal=jnp.asarray(t.reshape(b) > 0.5),
+        )
+        self.state, row = self._update(self.state, batch, self._next_key())
+        if self.loss_func is not None:
+            self.loss_func.values.append(float(row["critic_loss"]))
