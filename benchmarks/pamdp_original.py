@@ -60,6 +60,8 @@ VARIANTS = {
     # the agent-side one: our bester-mpdqn agent in their loop, replay and env
     # (benchmarks/pamdp_our_agent.py; the hybrid venv too)
     "--our-agent": ("our_agent", "our-agent"),
+    # ... starting from their agent's initial weights (the same seed's), loaded into ours
+    "--our-agent-their-init": ("our_agent_their_init", "our-agent-their-init"),
 }
 # experiments/bester_protocol.py COMMON: the evaluation of our `paper` preset, matched here
 PROTOCOL = {"episodes": 20_000, "eval_every": 500, "eval_episodes": 20, "final_eval_episodes": 1000}
@@ -322,9 +324,10 @@ def domain_class(variant: dict):
     return functools.partial(OurDomain, x64=bool(variant.get("our_env64")))
 
 
-def our_agent(seed: int, opts: dict):
+def our_agent(seed: int, opts: dict, theirs=None):
     """--our-agent: our bester-mpdqn agent behind their agent's interface
-    (benchmarks/pamdp_our_agent.py, imported only then: it needs jax)."""
+    (benchmarks/pamdp_our_agent.py, imported only then: it needs jax); with `theirs` (their
+    agent), starting from its weights."""
     import importlib.util
 
     if importlib.util.find_spec("pdgn_jax") is None:
@@ -335,7 +338,7 @@ def our_agent(seed: int, opts: dict):
         raise Problem("--our-agent: our MP-DQN only (no --algo pdqn)")
     from pamdp_our_agent import OurAgent
 
-    return OurAgent(seed, opts)
+    return OurAgent(seed, opts, theirs)
 
 
 def episode(domain: Domain, agent, learn: bool, reward_scale: float, variant: dict | None = None):
@@ -537,8 +540,10 @@ def train(args) -> int:
         np.random.seed(args.seed)  # their run script's global seed
         domain = domain_class(variant)(args.env, args.seed, opts)
         agent = domain.make_agent(args.seed)
-        if variant.get("our_agent"):
-            agent = our_agent(args.seed, opts)
+        if variant.get("our_agent") or variant.get("our_agent_their_init"):
+            agent = our_agent(
+                args.seed, opts, agent if variant.get("our_agent_their_init") else None
+            )
         agent.loss_func = RecordingLoss(agent.loss_func)
         first, final, elapsed = 0, {}, 0.0
     write_json(out / "config.json", config)

@@ -5,11 +5,14 @@
 # evaluation of 1000 episodes). The original's seeds are packed into
 # docs/results/pamdp-original/ENV-AT.npz (committed), then unpacked beside ours.
 #   benchmarks/pamdp_original_report.sh ENV AT [ABLATION...]      e.g. platform 3000 act-after
+# TAG=NAME names a second set of runs at the same budget (packs ENV[-ABLATION]-AT-NAME.npz,
+# report docs/results/ENV-original-AT-NAME), so that an earlier set's packs stay as they are.
 set -eu
 cd "$(dirname "$0")/.."
 env=$1 at=$2
 shift 2
-work=runs/pamdp-compare/$env-$at
+tag=${TAG:+-$TAG}
+work=runs/pamdp-compare/$env-$at$tag
 rm -rf "$work"
 for name in "" "$@"; do
   src=runs/pamdp-original/$env${name:+-$name}
@@ -17,12 +20,12 @@ for name in "" "$@"; do
     .venv/bin/python benchmarks/pamdp_original.py truncate "$seed" --at "$at" \
       --out "$work/cut${name:+-$name}/$(basename "$seed")" > /dev/null
   done
-  packed=docs/results/pamdp-original/$env${name:+-$name}-$at.npz
+  packed=docs/results/pamdp-original/$env${name:+-$name}-$at$tag.npz
   .venv/bin/python benchmarks/pamdp_original.py pack "$work/cut${name:+-$name}" --to "$packed"
   .venv/bin/python benchmarks/pamdp_original.py unpack "$packed" \
     --out "$work/report/original-mpdqn${name:+-$name}" > /dev/null
 done
 .venv/bin/python benchmarks/pamdp_original.py truncate "runs/$env-paper/bester-mpdqn" --at "$at" \
   --out "$work/report/bester-mpdqn" > /dev/null
-out=docs/results/$env-original-$at
+out=docs/results/$env-original-$at$tag
 .venv/bin/pdgn report "$work/report" --out "$out"

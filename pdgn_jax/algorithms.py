@@ -56,6 +56,9 @@ _ALL = (
     Algorithm("original-mpdqn-our-env", "MP-DQN (original, on our env)", None),
     Algorithm("original-mpdqn-our-env64", "MP-DQN (original, on our env in float64)", None),
     Algorithm("original-mpdqn-our-agent", "MP-DQN (ours, in the original's loop)", None),
+    Algorithm(
+        "original-mpdqn-our-agent-their-init", "MP-DQN (ours from their weights, their loop)", None
+    ),
 )
 ALGORITHMS = {a.name: a for a in _ALL}
 # what `pdgn train --algo` takes
