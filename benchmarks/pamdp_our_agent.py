@@ -14,6 +14,7 @@ around it. Needs the hybrid venv (make install-hybrid).
 from __future__ import annotations
 
 import numpy as np
+from pamdp_our_env import HostJax  # this file's folder is on sys.path: the script's own
 
 
 def jax_tree_shapes(tree):
@@ -22,8 +23,10 @@ def jax_tree_shapes(tree):
     return jax.tree.map(lambda a: tuple(a.shape), tree)
 
 
-class OurAgent:
+class OurAgent(HostJax):
     """Their agent's interface as their loop and evaluate() use it, over our BesterAgent."""
+
+    BUILT = ("batch_size", "agent", "Transition", "_explore", "_greedy", "_update", "_from_env")
 
     def __init__(self, seed: int, opts: dict, theirs=None):
         self.seed, self.opts = seed, opts
@@ -96,34 +99,6 @@ class OurAgent:
         return self.state.replace(
             critic=critic, actor=actor, critic_target=critic, actor_target=actor
         )
-
-    def __getstate__(self):
-        import jax
-
-        keep = ("seed", "opts", "epsilon", "epsilon_final", "epsilon_initial", "epsilon_steps")
-        out = {k: self.__dict__[k] for k in keep}
-        out.update(
-            np_random=self.np_random,
-            noise=self.noise,
-            _step=self._step,
-            _episode=self._episode,
-            loss_func=self.loss_func,
-            key=self.key,
-            replay_memory=self.replay_memory,
-            state=jax.device_get(self.state),
-        )
-        return out
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._build()
-
-    def _next_key(self):
-        import jax
-
-        key, sub = jax.random.split(jax.random.wrap_key_data(self.key))
-        self.key = np.asarray(jax.random.key_data(key))
-        return sub
 
     def start_episode(self):
         pass

@@ -21,9 +21,37 @@ import numpy as np
 from pamdp_original import Domain  # this file's folder is on sys.path: the script's own
 
 
-class OurPlatform:
+class HostJax:
+    """What OurPlatform and OurAgent (pamdp_our_agent.py) share: a JAX key stream kept as numpy
+    key data, and pickling for checkpoints: everything but what `_build` makes (the names in
+    BUILT: jitted functions, our objects), with `state` (a JAX pytree) as numpy."""
+
+    BUILT: tuple[str, ...] = ()
+
+    def __getstate__(self):
+        import jax
+
+        out = {k: v for k, v in self.__dict__.items() if k not in self.BUILT}
+        out["state"] = jax.device_get(self.state)
+        return out
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._build()
+
+    def _next_key(self):
+        import jax
+
+        key, sub = jax.random.split(jax.random.wrap_key_data(self.key))
+        self.key = np.asarray(jax.random.key_data(key))
+        return sub
+
+
+class OurPlatform(HostJax):
     """Our Platform with the raw gym-platform env's interface as their loop uses it:
     reset() -> (obs, steps); step((act, params)) -> ((obs, steps), reward, terminal, {})."""
+
+    BUILT = ("env", "_reset", "_step")
 
     def __init__(self, seed: int, x64: bool, action_space):
         self.seed, self.x64, self.action_space = seed, x64, action_space
@@ -43,25 +71,6 @@ class OurPlatform:
         self.env = Platform()
         self._reset = jax.jit(self.env.reset)
         self._step = jax.jit(self.env.step)
-
-    def __getstate__(self):  # a checkpoint: numpy only, the jitted functions rebuilt on load
-        import jax
-
-        keep = ("seed", "x64", "action_space", "key", "success")
-        out = {k: self.__dict__[k] for k in keep}
-        out["state"] = jax.device_get(self.state)
-        return out
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._build()
-
-    def _next_key(self):
-        import jax
-
-        key, sub = jax.random.split(jax.random.wrap_key_data(self.key))
-        self.key = np.asarray(jax.random.key_data(key))
-        return sub
 
     def reset(self):
         obs, self.state = self._reset(self._next_key())
