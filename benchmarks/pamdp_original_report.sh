@@ -7,6 +7,8 @@
 #   benchmarks/pamdp_original_report.sh ENV AT [ABLATION...]      e.g. platform 3000 act-after
 # TAG=NAME names a second set of runs at the same budget (packs ENV[-ABLATION]-AT-NAME.npz,
 # report docs/results/ENV-original-AT-NAME), so that an earlier set's packs stay as they are.
+# SEEDS="0 1 2 3 4" takes only those seeds of the original (default: every seed-* there), so
+# that seeds still short of AT can stay where they are.
 set -eu
 cd "$(dirname "$0")/.."
 env=$1 at=$2
@@ -16,7 +18,13 @@ work=runs/pamdp-compare/$env-$at$tag
 rm -rf "$work"
 for name in "" "$@"; do
   src=runs/pamdp-original/$env${name:+-$name}
-  for seed in "$src"/seed-*; do
+  if [ -n "${SEEDS:-}" ]; then
+    seeds=()
+    for s in $SEEDS; do seeds+=("$src/seed-$s"); done
+  else
+    seeds=("$src"/seed-*)
+  fi
+  for seed in "${seeds[@]}"; do
     .venv/bin/python benchmarks/pamdp_original.py truncate "$seed" --at "$at" \
       --out "$work/cut${name:+-$name}/$(basename "$seed")" > /dev/null
   done
