@@ -94,6 +94,28 @@ def checkout(args, name: str) -> Path:
     return path
 
 
+def enter(args, names) -> list[Path]:
+    """The checkouts `names` (see `checkout`) made importable, first on sys.path, with pygame
+    headless; what every script here that imports their code does first."""
+    repos = [checkout(args, n) for n in names]
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    sys.path[:0] = [str(r) for r in repos]
+    return repos
+
+
+def load_checkpoint(path) -> dict:
+    """A checkpoint.pkl of `train`, read from another script: the pickle names this module's
+    classes as `__main__`'s, since `train` runs as the main script."""
+    import pickle
+
+    import __main__
+
+    stand_ins()
+    __main__.Domain, __main__.RecordingLoss = Domain, RecordingLoss
+    with open(path, "rb") as f:
+        return pickle.load(f)
+
+
 # ---------------------------------------------------------------------------------------------
 # their code, wired as their run script wires it
 
@@ -477,10 +499,7 @@ def _rows_before(path: Path, episode: int) -> str:
 
 
 def train(args) -> int:
-    mpdqn = checkout(args, "mpdqn")
-    other = checkout(args, "gym_platform" if args.env == "platform" else "gym_goal")
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    sys.path[:0] = [str(mpdqn), str(other)]
+    mpdqn, _ = enter(args, ("mpdqn", "gym_platform" if args.env == "platform" else "gym_goal"))
     import pickle
 
     import numpy as np

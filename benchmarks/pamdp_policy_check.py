@@ -15,7 +15,6 @@ stopped by --stop-at, or still going).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -23,31 +22,21 @@ EPISODES = 1000
 
 
 def export(args) -> int:
-    import pickle
-
-    import __main__
-
     sys.path.insert(0, str(Path(__file__).parent))
     import pamdp_original as P
 
     try:
-        repos = [P.checkout(args, n) for n in ("mpdqn", "gym_platform")]
+        P.enter(args, ("mpdqn", "gym_platform"))
     except P.Problem as e:
         print(f"pamdp_policy_check: {e}", file=sys.stderr)
         return 2
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    sys.path[:0] = [str(r) for r in repos]
     import numpy as np
 
-    P.stand_ins()
-    # the checkpoint was pickled by pamdp_original.py run as __main__
-    __main__.Domain, __main__.RecordingLoss = P.Domain, P.RecordingLoss
     path = Path(args.run) / "checkpoint.pkl"
     if not path.is_file():
         print(f"pamdp_policy_check: {path}: no checkpoint", file=sys.stderr)
         return 2
-    with open(path, "rb") as f:
-        saved = pickle.load(f)
+    saved = P.load_checkpoint(path)
     agent, domain = saved["agent"], saved["domain"]
     out = {f"q/{k}": v.numpy() for k, v in agent.actor.state_dict().items()}
     out.update({f"x/{k}": v.numpy() for k, v in agent.actor_param.state_dict().items()})

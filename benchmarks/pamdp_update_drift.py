@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import os
-import pickle
 import sys
 from pathlib import Path
 
@@ -38,23 +36,17 @@ def main() -> int:
         )
     args = parser.parse_args()
     try:
-        repos = [P.checkout(args, n) for n in ("mpdqn", "gym_platform")]
+        repos = P.enter(args, ("mpdqn", "gym_platform"))
     except P.Problem as e:
         print(f"pamdp_update_drift: {e}", file=sys.stderr)
         return 2
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    sys.path[:0] = [str(r) for r in repos]
     import jax.numpy as jnp
     import numpy as np
     import torch
     from pamdp_our_agent import OurAgent
 
-    import __main__
-
     torch.set_num_threads(1)
-    __main__.Domain, __main__.RecordingLoss = P.Domain, P.RecordingLoss  # the pickle's names
-    with open(args.checkpoint, "rb") as f:
-        replay = pickle.load(f)["agent"].replay_memory
+    replay = P.load_checkpoint(args.checkpoint)["agent"].replay_memory
     opts = P.script_defaults(repos[0], "platform")
     np.random.seed(args.seed)
     theirs = P.Domain("platform", args.seed, opts).make_agent(args.seed)

@@ -25,13 +25,12 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
 import sys
 from itertools import zip_longest
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from pamdp_original import Domain, Problem, checkout, script_defaults  # noqa: E402
+from pamdp_original import Domain, Problem, enter, script_defaults  # noqa: E402
 
 OUT = Path(__file__).parents[1] / "tests" / "fixtures" / "pamdp_original"
 AGENTS = ("pdqn", "mpdqn")
@@ -193,12 +192,10 @@ def main(argv=None) -> int:
         parser.add_argument("--" + name.replace("_", "-"), dest=name, metavar="DIR")
     args = parser.parse_args(argv)
     try:
-        repos = [checkout(args, n) for n in ("mpdqn", "gym_platform", "gym_goal")]
+        enter(args, ("mpdqn", "gym_platform", "gym_goal"))
     except Problem as e:
         print(f"record_pamdp_fixtures: {e}", file=sys.stderr)
         return 2
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    sys.path[:0] = [str(r) for r in repos]
     import numpy as np
     import torch
 
