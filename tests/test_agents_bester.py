@@ -54,6 +54,34 @@ def test_a_fresh_agent_proposes_the_initial_parameters_for_any_state():
         agent_for(param_init_weights=((0.0,) * 2,) * 3)
 
 
+def test_initial_weights_have_the_laws_of_their_torch_layers():
+    """Their MP-DQN on Platform (run script's networks, 128 wide): hidden kernels
+    kaiming_normal_ (N(0, 2/fan_in), not truncated), the Q output kernel torch.nn.Linear's default
+    U(±1/√fan_in), the parameter output kernel N(0, 1e-4²), every bias 0. Each kernel over 20
+    seeds, scaled to its unit law, against that law (KS); the pass-through is config, not a
+    weight. So a run from our initialisation and one from their weights differ by sampling
+    alone."""
+    from scipy.stats import kstest
+
+    import envs_jax
+
+    config = resolve("platform", "bester-mpdqn", "paper")
+    agent = make_agent(config, envs_jax.make("platform"))
+    states = jax.vmap(agent.init)(jax.random.split(jax.random.PRNGKey(3), 20))
+    q, x = states.critic["params"]["q"], states.actor["params"]
+    laws = {  # kernel -> (its std-free unit sample, the unit law)
+        "Q hidden": (q["Dense_0"]["kernel"] / np.sqrt(2 / 12), "norm"),
+        "x hidden": (x["Dense_0"]["kernel"] / np.sqrt(2 / 9), "norm"),
+        "Q output": ((q["Dense_1"]["kernel"] * np.sqrt(128) + 1) / 2, "uniform"),
+        "x output": (x["Dense_1"]["kernel"] / config.param_out_init_std, "norm"),
+    }
+    for name, (unit, law) in laws.items():
+        p = kstest(np.asarray(unit).ravel(), law).pvalue
+        assert p > 1e-3, f"{name} kernel: not {law} after scaling (KS p = {p:.1e})"
+    for bias in (q["Dense_0"], q["Dense_1"], x["Dense_0"], x["Dense_1"]):
+        assert np.all(np.asarray(bias["bias"]) == 0)
+
+
 def test_inverting_gradients_by_hand():
     ascent = jnp.array([2.0, -2.0, 2.0, -2.0, 4.0])
     x = jnp.array([0.5, 0.5, 1.5, -1.5, -1.0])
