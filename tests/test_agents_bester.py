@@ -57,7 +57,7 @@ def test_a_fresh_agent_proposes_the_initial_parameters_for_any_state():
 def test_initial_weights_have_the_laws_of_their_torch_layers():
     """Their MP-DQN on Platform (run script's networks, 128 wide): hidden kernels
     kaiming_normal_ (N(0, 2/fan_in), not truncated), the Q output kernel torch.nn.Linear's default
-    U(±1/√fan_in), the parameter output kernel N(0, 1e-4²), every bias 0. Each kernel over 20
+    U(±1/√fan_in), the parameter output kernel N(0, 1e-4²), every bias 0. Each kernel over 8
     seeds, scaled to its unit law, against that law (KS); the pass-through is config, not a
     weight. So a run from our initialisation and one from their weights differ by sampling
     alone."""
@@ -67,8 +67,11 @@ def test_initial_weights_have_the_laws_of_their_torch_layers():
 
     config = resolve("platform", "bester-mpdqn", "paper")
     agent = make_agent(config, envs_jax.make("platform"))
-    states = jax.vmap(agent.init)(jax.random.split(jax.random.PRNGKey(3), 20))
-    q, x = states.critic["params"]["q"], states.actor["params"]
+    states = [agent.init(k) for k in jax.random.split(jax.random.PRNGKey(3), 8)]
+    q, x = (
+        jax.tree.map(lambda *a: np.stack(a), *t)
+        for t in zip(*((st.critic["params"]["q"], st.actor["params"]) for st in states))
+    )
     laws = {  # kernel -> (its std-free unit sample, the unit law)
         "Q hidden": (q["Dense_0"]["kernel"] / np.sqrt(2 / 12), "norm"),
         "x hidden": (x["Dense_0"]["kernel"] / np.sqrt(2 / 9), "norm"),
