@@ -1,5 +1,7 @@
 """benchmarks/engagement_terms.py: the per-term decomposition of an engagement episode adds up to
-the trainer's episode reward, and its shares are shares of the same agent-steps."""
+the trainer's episode reward, and its shares are shares of the same agent-steps. A diagnosis
+tool's checks (70 s of compiles on 2 cores): `make test-slow` runs them, to keep `make test`
+under 10 minutes."""
 
 import sys
 from pathlib import Path
@@ -7,12 +9,15 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from pdgn_jax.config import resolve
 from pdgn_jax.learner.trainer import Trainer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # as the script runs
 import engagement_terms  # noqa: E402
+
+pytestmark = pytest.mark.slow
 
 
 def test_the_terms_add_up_to_the_episode_reward_and_the_shares_to_one():
