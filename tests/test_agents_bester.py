@@ -68,10 +68,8 @@ def test_initial_weights_have_the_laws_of_their_torch_layers():
     config = resolve("platform", "bester-mpdqn", "paper")
     agent = make_agent(config, envs_jax.make("platform"))
     states = [agent.init(k) for k in jax.random.split(jax.random.PRNGKey(3), 8)]
-    q, x = (
-        jax.tree.map(lambda *a: np.stack(a), *t)
-        for t in zip(*((st.critic["params"]["q"], st.actor["params"]) for st in states))
-    )
+    stacked = jax.tree.map(lambda *a: np.stack(a), *states)  # each leaf [seed, ...]
+    q, x = stacked.critic["params"]["q"], stacked.actor["params"]
     laws = {  # kernel -> (its std-free unit sample, the unit law)
         "Q hidden": (q["Dense_0"]["kernel"] / np.sqrt(2 / 12), "norm"),
         "x hidden": (x["Dense_0"]["kernel"] / np.sqrt(2 / 9), "norm"),
