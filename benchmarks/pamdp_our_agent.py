@@ -23,6 +23,36 @@ def jax_tree_shapes(tree):
     return jax.tree.map(lambda a: tuple(a.shape), tree)
 
 
+def their_weights(agent, state, theirs):
+    """`state` (our BesterAgent's) with their agent's Q- and parameter-network weights as they
+    are now (torch Linear [out, in] -> flax Dense kernel [in, out]); the pass-through is config
+    on our side, and theirs must be the same (checked). Targets = online, as at their start.
+    Also used by pamdp_replay.py."""
+    import jax.numpy as jnp
+
+    q = {k: v.numpy() for k, v in theirs.actor.state_dict().items()}
+    x = {k: v.numpy() for k, v in theirs.actor_param.state_dict().items()}
+
+    def dense(d, prefix):
+        return {
+            "kernel": jnp.asarray(d[f"{prefix}.weight"].T),
+            "bias": jnp.asarray(d[f"{prefix}.bias"]),
+        }
+
+    bias = x["action_parameters_passthrough_layer.bias"]
+    np.testing.assert_allclose(bias, np.asarray(agent.pass_b), rtol=1e-6)
+    critic = {"params": {"q": {"Dense_0": dense(q, "layers.0"), "Dense_1": dense(q, "layers.1")}}}
+    actor = {
+        "params": {
+            "Dense_0": dense(x, "layers.0"),
+            "Dense_1": dense(x, "action_parameters_output_layer"),
+        }
+    }
+    same = lambda a, b: jax_tree_shapes(a) == jax_tree_shapes(b)  # noqa: E731
+    assert same(critic, state.critic) and same(actor, state.actor)
+    return state.replace(critic=critic, actor=actor, critic_target=critic, actor_target=actor)
+
+
 class OurAgent(HostJax):
     """Their agent's interface as their loop and evaluate() use it, over our BesterAgent."""
 
@@ -41,7 +71,7 @@ class OurAgent(HostJax):
 
         self.state = self.agent.init(jax.random.PRNGKey(seed))
         if theirs is not None:
-            self.state = self._their_weights(theirs)
+            self.state = their_weights(self.agent, self.state, theirs)
         self.key = np.asarray(jax.random.key_data(jax.random.PRNGKey(seed + 7_777_777)))
         self.replay_memory = Memory(opts["replay_memory_size"], (9,), (4,), next_actions=False)
 
@@ -67,38 +97,6 @@ class OurAgent(HostJax):
         )
         self._update = jax.jit(self.agent.update)
         self._from_env = jax.jit(self.agent.from_env)
-
-    def _their_weights(self, theirs):
-        """Our state with their agent's initial Q- and parameter-network weights (torch Linear
-        [out, in] -> flax Dense kernel [in, out]); the pass-through is config on our side, and
-        theirs must be the same (checked). Targets = online, as at their start."""
-        import jax.numpy as jnp
-
-        q = {k: v.numpy() for k, v in theirs.actor.state_dict().items()}
-        x = {k: v.numpy() for k, v in theirs.actor_param.state_dict().items()}
-
-        def dense(d, prefix):
-            return {
-                "kernel": jnp.asarray(d[f"{prefix}.weight"].T),
-                "bias": jnp.asarray(d[f"{prefix}.bias"]),
-            }
-
-        bias = x["action_parameters_passthrough_layer.bias"]
-        np.testing.assert_allclose(bias, np.asarray(self.agent.pass_b), rtol=1e-6)
-        critic = {
-            "params": {"q": {"Dense_0": dense(q, "layers.0"), "Dense_1": dense(q, "layers.1")}}
-        }
-        actor = {
-            "params": {
-                "Dense_0": dense(x, "layers.0"),
-                "Dense_1": dense(x, "action_parameters_output_layer"),
-            }
-        }
-        same = lambda a, b: jax_tree_shapes(a) == jax_tree_shapes(b)  # noqa: E731
-        assert same(critic, self.state.critic) and same(actor, self.state.actor)
-        return self.state.replace(
-            critic=critic, actor=actor, critic_target=critic, actor_target=actor
-        )
 
     def start_episode(self):
         pass
