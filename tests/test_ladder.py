@@ -52,10 +52,21 @@ def test_g_per_seed_mean_and_ci_by_hand(tmp_path):
     assert 0.5 <= lo < pdgn["value_mean"] < hi <= 0.9  # a resampled mean lies within the seeds' g
     np.testing.assert_allclose(easy["learners"]["dqn"]["value"], [0.0, -0.5, 0.0])
     np.testing.assert_allclose(hard["learners"]["dqn"]["value"], [0.5, 0.0, 1.0])
-    # an unfinished run is left out, with why; the target is judged on every rung
+    # an unfinished run is left out, with why; the target is judged on every rung, and a rung
+    # whose run did not finish fails it as unfinished, not as a g it never had
     assert "pdgn" not in hard["learners"]
     assert report["missing"] == ["hard/pdgn: incomplete (interrupted)"]
-    assert report["verdict"] == "P-DGN is below g = 0.8 on: easy, hard: target not met"
+    expected = "P-DGN is below g = 0.8 on: easy; not finished on: hard: target not met"
+    assert report["verdict"] == expected
+
+
+def test_a_ladder_run_without_the_targets_learner_does_not_judge_it(tmp_path):
+    root = ladder_dir(tmp_path)  # `pdgn ladder --algos dqn`: P-DGN was never asked for
+    record = json.loads((root / "ladder.json").read_text())
+    (root / "ladder.json").write_text(json.dumps({**record, "learners": ["dqn"]}))
+    report = build_ladder_report(root)
+    assert report["verdict"] == "P-DGN is not among this ladder's learners: not judged"
+    assert set(report["rungs"][0]["learners"]) == {"dqn"}
 
 
 def test_share_is_zero_at_still_and_one_at_the_controller():

@@ -139,7 +139,7 @@ def build_ladder_report(root) -> dict:
         "target": target,
         "rungs": rungs,
         "comparisons": _comparisons(rungs),
-        "verdict": _verdict(rungs, target),
+        "verdict": _verdict(rungs, target, ladder["learners"]),
         "missing": missing,
     }
 
@@ -181,16 +181,24 @@ def _comparisons(rungs: list[dict]) -> list[dict]:
     return out
 
 
-def _verdict(rungs: list[dict], target: dict | None) -> str:
+def _verdict(rungs: list[dict], target: dict | None, learners) -> str:
+    """The pre-declared target on every rung: met, not met (below it, or its run unfinished
+    there), or not judged when the target's learner is not among this ladder's learners
+    (`pdgn ladder --algos` without it)."""
     if not target:
         return ""
     algo, bar = target["algo"], target["g_at_least"]
-    below = [
-        r["name"] for r in rungs if r["learners"].get(algo, {}).get("value_mean", -np.inf) < bar
-    ]
-    if not below:
-        return f"{display_name(algo)} reaches g >= {bar} on every rung: target met"
-    return f"{display_name(algo)} is below g = {bar} on: {', '.join(below)}: target not met"
+    name = display_name(algo)
+    if algo not in learners:
+        return f"{name} is not among this ladder's learners: not judged"
+    runs = [(r["name"], r["learners"].get(algo)) for r in rungs]
+    below = [rung for rung, row in runs if row is not None and row["value_mean"] < bar]
+    unfinished = [rung for rung, row in runs if row is None]
+    if not below and not unfinished:
+        return f"{name} reaches g >= {bar} on every rung: target met"
+    parts = [f"below g = {bar} on: {', '.join(below)}"] if below else []
+    parts += [f"not finished on: {', '.join(unfinished)}"] if unfinished else []
+    return f"{name} is {'; '.join(parts)}: target not met"
 
 
 def _title(report: dict) -> str:
