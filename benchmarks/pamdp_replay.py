@@ -166,21 +166,17 @@ def record(seed: int, episodes: int, mpdqn) -> dict:
         updates=updates,
         memory=memory,
         returns=np.asarray(returns),
-        opts=opts,
     )
 
 
-class Snapshot:
-    """Their agent's two networks as they were (what their_weights reads)."""
-
-    def __init__(self, actor, actor_param):
-        self.actor, self.actor_param = actor, actor_param
-
-
-def snapshot(agent) -> Snapshot:
+def snapshot(agent):
+    """Their agent's two networks as they are now, copied (what their_weights reads)."""
     import copy
+    from types import SimpleNamespace
 
-    return Snapshot(copy.deepcopy(agent.actor), copy.deepcopy(agent.actor_param))
+    return SimpleNamespace(
+        actor=copy.deepcopy(agent.actor), actor_param=copy.deepcopy(agent.actor_param)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -215,7 +211,7 @@ class Tapes:
             self.noise.append(noise)
             self.jump.append(jump)
         self.index = [u["index"].astype(np.int32) for u in rec["updates"]]
-        self.cursor = dict(act=0, ou=0, env=0, update=0, loss=0)
+        self.cursor = dict(act=0, ou=0, env=0, update=0)
         self.log = dict(act=[], loss=[], short=[])
 
     def _next(self, name, n):
@@ -379,7 +375,6 @@ def replay(rec: dict, episodes: int, ou_values: bool, x64: bool):
         size=size,
         metrics=jax.device_get(metrics),
         from_env=lambda p: np.asarray(trainer.agent.from_env(jnp.asarray(p))),
-        stored_reward=lambda r: np.asarray(trainer.stored_reward(jnp.asarray(r))),
     )
 
 
