@@ -8,7 +8,8 @@
 # TAG=NAME names a second set of runs at the same budget (packs ENV[-ABLATION]-AT-NAME.npz,
 # report docs/results/ENV-original-AT-NAME), so that an earlier set's packs stay as they are.
 # SEEDS="0 1 2 3 4" takes only those seeds of the original (default: every seed-* there), so
-# that seeds still short of AT can stay where they are.
+# that seeds still short of AT can stay where they are. Where runs/pamdp-original/ENV is not on
+# this machine, the committed pack is the original's side.
 set -eu
 cd "$(dirname "$0")/.."
 env=$1 at=$2
@@ -18,18 +19,23 @@ work=runs/pamdp-compare/$env-$at$tag
 rm -rf "$work"
 for name in "" "$@"; do
   src=runs/pamdp-original/$env${name:+-$name}
-  if [ -n "${SEEDS:-}" ]; then
-    seeds=()
-    for s in $SEEDS; do seeds+=("$src/seed-$s"); done
-  else
-    seeds=("$src"/seed-*)
-  fi
-  for seed in "${seeds[@]}"; do
-    .venv/bin/python benchmarks/pamdp_original.py truncate "$seed" --at "$at" \
-      --out "$work/cut${name:+-$name}/$(basename "$seed")" > /dev/null
-  done
   packed=docs/results/pamdp-original/$env${name:+-$name}-$at$tag.npz
-  .venv/bin/python benchmarks/pamdp_original.py pack "$work/cut${name:+-$name}" --to "$packed"
+  if [ ! -d "$src" ] && [ -f "$packed" ]; then
+    # The original's runs are not on this machine (a new one): its committed pack stands.
+    echo "$src: not here; the original's seeds come from $packed" >&2
+  else
+    if [ -n "${SEEDS:-}" ]; then
+      seeds=()
+      for s in $SEEDS; do seeds+=("$src/seed-$s"); done
+    else
+      seeds=("$src"/seed-*)
+    fi
+    for seed in "${seeds[@]}"; do
+      .venv/bin/python benchmarks/pamdp_original.py truncate "$seed" --at "$at" \
+        --out "$work/cut${name:+-$name}/$(basename "$seed")" > /dev/null
+    done
+    .venv/bin/python benchmarks/pamdp_original.py pack "$work/cut${name:+-$name}" --to "$packed"
+  fi
   .venv/bin/python benchmarks/pamdp_original.py unpack "$packed" \
     --out "$work/report/original-mpdqn${name:+-$name}" > /dev/null
 done

@@ -23,34 +23,85 @@ def jax_tree_shapes(tree):
     return jax.tree.map(lambda a: tuple(a.shape), tree)
 
 
-def their_weights(agent, state, theirs):
-    """`state` (our BesterAgent's) with their agent's Q- and parameter-network weights as they
-    are now (torch Linear [out, in] -> flax Dense kernel [in, out]); the pass-through is config
-    on our side, and theirs must be the same (checked). Targets = online, as at their start.
-    Also used by pamdp_replay.py."""
+def _networks(agent, q_module, x_module):
+    """(critic, actor) flax params from their Q- and parameter-network modules (torch Linear
+    [out, in] -> flax Dense kernel [in, out]); the pass-through is config on our side, and
+    theirs must be the same (checked)."""
     import jax.numpy as jnp
 
-    q = {k: v.numpy() for k, v in theirs.actor.state_dict().items()}
-    x = {k: v.numpy() for k, v in theirs.actor_param.state_dict().items()}
-
-    def dense(d, prefix):
-        return {
-            "kernel": jnp.asarray(d[f"{prefix}.weight"].T),
-            "bias": jnp.asarray(d[f"{prefix}.bias"]),
-        }
-
+    q = {k: v.detach().numpy() for k, v in q_module.state_dict().items()}
+    x = {k: v.detach().numpy() for k, v in x_module.state_dict().items()}
     bias = x["action_parameters_passthrough_layer.bias"]
     np.testing.assert_allclose(bias, np.asarray(agent.pass_b), rtol=1e-6)
-    critic = {"params": {"q": {"Dense_0": dense(q, "layers.0"), "Dense_1": dense(q, "layers.1")}}}
-    actor = {
-        "params": {
-            "Dense_0": dense(x, "layers.0"),
-            "Dense_1": dense(x, "action_parameters_output_layer"),
-        }
-    }
-    same = lambda a, b: jax_tree_shapes(a) == jax_tree_shapes(b)  # noqa: E731
-    assert same(critic, state.critic) and same(actor, state.actor)
+    return _critic_tree(q, jnp.asarray), _actor_tree(x, jnp.asarray)
+
+
+def _dense(d: dict, prefix: str, leaf) -> dict:
+    return {"kernel": leaf(d[f"{prefix}.weight"].T), "bias": leaf(d[f"{prefix}.bias"])}
+
+
+def _critic_tree(q: dict, leaf) -> dict:
+    """Their Q-network's state dict (or per-parameter moments, by the same names) as our tree."""
+    return {"params": {"q": {f"Dense_{i}": _dense(q, f"layers.{i}", leaf) for i in (0, 1)}}}
+
+
+def _actor_tree(x: dict, leaf) -> dict:
+    """Their parameter network's (the frozen pass-through left out) as our tree."""
+    out = "action_parameters_output_layer"
+    return {"params": {"Dense_0": _dense(x, "layers.0", leaf), "Dense_1": _dense(x, out, leaf)}}
+
+
+def _same_shapes(a, b) -> bool:
+    return jax_tree_shapes(a) == jax_tree_shapes(b)
+
+
+def their_weights(agent, state, theirs):
+    """`state` (our BesterAgent's) with their agent's Q- and parameter-network weights as they
+    are now. Targets = online, as at their start. Also used by pamdp_replay.py."""
+    critic, actor = _networks(agent, theirs.actor, theirs.actor_param)
+    assert _same_shapes(critic, state.critic) and _same_shapes(actor, state.actor)
     return state.replace(critic=critic, actor=actor, critic_target=critic, actor_target=actor)
+
+
+def their_whole_state(agent, state, theirs):
+    """`state` with everything their agent learns with (pamdp_replay.their_state): the four
+    networks, both Adams' first and second moments and step count, the OU process, the number
+    of updates. Their Adam's step is per parameter; all of them must agree (one count here)."""
+    import jax.numpy as jnp
+
+    critic, actor = _networks(agent, theirs.online.actor, theirs.online.actor_param)
+    critic_t, actor_t = _networks(agent, theirs.target.actor, theirs.target.actor_param)
+
+    def adam(opt_state, moments, tree):
+        if not moments:  # no update yet: Adam as it starts
+            assert theirs.updates == 0
+            return opt_state
+        counts = {t for _, _, t in moments.values()}
+        if len(counts) != 1:
+            raise ValueError(f"their Adam steps differ between parameters: {sorted(counts)}")
+        (count,) = counts
+        m = {k: v[0] for k, v in moments.items()}
+        v = {k: v[1] for k, v in moments.items()}
+        # the parameter network's moments have no pass-through entries (it is frozen)
+        mu, nu = (tree(d, jnp.asarray) for d in (m, v))
+        clip, (adam_state, schedule) = opt_state
+        assert _same_shapes(mu, adam_state.mu) and _same_shapes(nu, adam_state.nu)
+        n = jnp.asarray(count, adam_state.count.dtype)
+        adam_state = adam_state._replace(count=n, mu=mu, nu=nu)
+        return (clip, (adam_state, schedule._replace(count=n)))
+
+    for moments in (theirs.critic_adam, theirs.actor_adam):
+        assert all(t == theirs.updates for _, _, t in moments.values())
+    return state.replace(
+        critic=critic,
+        actor=actor,
+        critic_target=critic_t,
+        actor_target=actor_t,
+        critic_opt=adam(state.critic_opt, theirs.critic_adam, _critic_tree),
+        actor_opt=adam(state.actor_opt, theirs.actor_adam, _actor_tree),
+        noise=jnp.asarray(theirs.noise, state.noise.dtype).reshape(state.noise.shape),
+        steps=jnp.asarray(theirs.updates, state.steps.dtype),
+    )
 
 
 class OurAgent(HostJax):

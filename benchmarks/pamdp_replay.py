@@ -74,7 +74,10 @@ class Recorder:
 # 1. their run, every draw kept
 
 
-def record(seed: int, episodes: int, mpdqn) -> dict:
+def record(seed: int, episodes: int, mpdqn, starts=(0,)) -> list[dict]:
+    """Their run to max(starts) + `episodes` episodes -> for each start, what the replay of
+    episodes start .. start + episodes − 1 needs (with their whole state at `start` in
+    rec["state"] when start > 0: the re-synchronised replay)."""
     import torch
 
     torch.set_num_threads(1)
@@ -93,8 +96,15 @@ def record(seed: int, episodes: int, mpdqn) -> dict:
     env.np_random = Recorder(env.np_random, env_log)
     for entity in (env.player, env.enemy1, env.enemy2):
         entity.np_random = env.np_random
-    acts, steps, updates = [], [], []
+    acts, steps, updates, appended = [], [], [], []
+    append0 = agent.replay_memory.append
 
+    def append(state, action, reward, next_state, next_action=None, terminal=False, **kw):
+        kept = (state.copy(), np.asarray(action).copy(), reward, next_state.copy(), terminal)
+        appended.append(kept)
+        return append0(state, action, reward, next_state, next_action, terminal, **kw)
+
+    agent.replay_memory.append = append
     act0 = agent.act
 
     def act(state):
@@ -137,35 +147,94 @@ def record(seed: int, episodes: int, mpdqn) -> dict:
         updates.append(dict(index=np.asarray(idx), loss=agent.loss_func.values[-1]))
 
     agent._optimize_td_loss = optimize
-    returns, terminal_acts = [], []
+    returns, terminal_acts, cuts = [], [], {}
     scale = opts.get("reward_scale", 1.0)
-    for e in range(episodes):
+    ends = {k + episodes for k in starts}
+    for e in range(max(ends) + 1):
+        if e in ends or e in starts:  # where a replay begins or ends: the tapes' cursors
+            state = their_state(agent) if e in starts and e > 0 else None
+            cuts[e] = dict(
+                acts=len(acts), steps=len(steps), updates=len(updates), stored=len(appended),
+                state=state,
+            )  # fmt: skip
+        if e == max(ends):
+            break
         first = len(acts)
         ret, _, t = episode(domain, agent, True, scale, {"act_after_update": True})
         if len(acts) - first != t + 1:
             raise Problem(f"episode {e}: {len(acts) - first} acts for {t} steps")
         terminal_acts.append(len(acts) - 1)  # their act on the state the episode ended in
         returns.append(ret)
-    mem = agent.replay_memory
-    n = mem.nb_entries
-    if n >= mem.limit:
-        raise Problem(f"{n} transitions fill their replay ({mem.limit}): fewer --episodes")
-    idx = np.arange(n)
-    memory = {
-        "obs": mem.states.get_batch(idx),
-        "action": mem.actions.get_batch(idx),
-        "reward": mem.rewards.get_batch(idx)[:, 0],
-        "next_obs": mem.next_states.get_batch(idx),
-        "terminal": mem.terminals.get_batch(idx)[:, 0],
-    }
-    used = sorted(set(range(len(acts))) - set(terminal_acts))
+    limit = agent.replay_memory.limit
+    recs = []
+    for start in starts:
+        a, b = cuts[start], cuts[start + episodes]
+        held = appended[max(0, a["stored"] - limit) : a["stored"]]  # their replay at `start`
+        new = appended[a["stored"] : b["stored"]]  # what the replayed episodes stored
+        if len(new) > limit:
+            raise Problem(f"{len(new)} transitions from episode {start} on overfill their replay")
+        used = sorted(set(range(a["acts"], b["acts"])) - set(terminal_acts))
+        recs.append(
+            dict(
+                weights=weights,
+                state=a["state"],
+                start=start,
+                stored_before=a["stored"],
+                held=_columns(held),
+                acts=[acts[i] for i in used],
+                steps=steps[a["steps"] : b["steps"]],
+                updates=updates[a["updates"] : b["updates"]],
+                memory=_columns(new),
+                returns=np.asarray(returns[start : start + episodes]),
+            )
+        )
+    return recs
+
+
+def _columns(transitions) -> dict:
+    """Transitions as their Memory stores them (o, [kind, x], r, o′, terminal) -> arrays."""
+    if not transitions:
+        return dict(obs=np.zeros((0, 9)), action=np.zeros((0, 4)), reward=np.zeros(0),
+                    next_obs=np.zeros((0, 9)), terminal=np.zeros(0))  # fmt: skip
+    obs, action, reward, next_obs, terminal = zip(*transitions)
+    f = np.float32  # their RingBuffers' dtype
     return dict(
-        weights=weights,
-        acts=[acts[i] for i in used],
-        steps=steps,
-        updates=updates,
-        memory=memory,
-        returns=np.asarray(returns),
+        obs=np.asarray(obs, f),
+        action=np.asarray(action, f),
+        reward=np.asarray(reward, f),
+        next_obs=np.asarray(next_obs, f),
+        terminal=np.asarray(terminal, f),
+    )
+
+
+def their_state(agent):
+    """Everything their agent learns with, as it is now: the four networks, both Adams' moments
+    and step counts (per parameter, by name), the OU process and the update count."""
+    from types import SimpleNamespace
+
+    def adam(opt, module):
+        moments = {}
+        for name, p in module.named_parameters():
+            st = opt.state.get(p)
+            if st:
+                moments[name] = (
+                    st["exp_avg"].numpy().copy(),
+                    st["exp_avg_sq"].numpy().copy(),
+                    int(st["step"]),
+                )
+        return moments
+
+    targets = snapshot(agent)
+    targets.actor, targets.actor_param = agent.actor_target, agent.actor_param_target
+    import copy
+
+    return SimpleNamespace(
+        online=snapshot(agent),
+        target=copy.deepcopy(targets),
+        critic_adam=adam(agent.actor_optimiser, agent.actor),
+        actor_adam=adam(agent.actor_param_optimiser, agent.actor_param),
+        noise=agent.noise.X.copy(),
+        updates=int(agent.updates),
     )
 
 
@@ -181,6 +250,17 @@ def snapshot(agent):
 
 # ---------------------------------------------------------------------------------------------
 # 2. our loop, their draws
+
+
+def their_slot(index, buffer):
+    """Their replay index -> the slot of ours that holds the same transition. Theirs counts from
+    its oldest transition (their RingBuffer reads data[(start + index) % limit]); ours writes
+    slot after slot, so once full its oldest is at `position`. Both hold the same transitions
+    in the same order when ours was filled with theirs, oldest first (`load`)."""
+    import jax.numpy as jnp
+
+    oldest = jnp.where(buffer.size == buffer.capacity, buffer.position, 0)
+    return (index + oldest) % buffer.capacity
 
 
 class Tapes:
@@ -263,14 +343,12 @@ def replay(rec: dict, episodes: int, ou_values: bool, x64: bool):
         jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
     from jax.experimental import io_callback
-    from pamdp_our_agent import their_weights
 
     import envs_jax.platform as platform
     import pdgn_jax.learner.agents_bester as agents_bester
     import pdgn_jax.learner.step_schedule as step_schedule
     from pdgn_jax.config import resolve
     from pdgn_jax.learner import replay as replay_module
-    from pdgn_jax.learner.schedules import epsilon as epsilon_schedule
     from pdgn_jax.learner.trainer import Trainer
 
     config = resolve("platform", "bester-mpdqn", "paper", {"episodes": episodes})
@@ -309,7 +387,7 @@ def replay(rec: dict, episodes: int, ou_values: bool, x64: bool):
             jax.ShapeDtypeStruct((batch_size,), jnp.int32),
             ordered=True,
         )
-        return replay_module._transitions(buffer, index)
+        return replay_module._transitions(buffer, their_slot(index, buffer))
 
     update0 = agents_bester.BesterAgent.update
 
@@ -339,11 +417,31 @@ def replay(rec: dict, episodes: int, ou_values: bool, x64: bool):
         (agents_bester.BesterAgent, "explore", explore),
         (agents_bester.BesterAgent, "update", update),
     ]
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
     for owner, name, new in patches:
         setattr(owner, name, new)
+    try:
+        return _replay(rec, episodes, config, trainer, tapes)
+    finally:  # the next replay patches the functions themselves, not these
+        for owner, name, old in originals:
+            setattr(owner, name, old)
+
+
+def _replay(rec: dict, episodes: int, config, trainer, tapes) -> dict:
+    import jax
+    import jax.numpy as jnp
+    from pamdp_our_agent import their_weights, their_whole_state
+
+    from pdgn_jax.learner.schedules import epsilon as epsilon_schedule
 
     seed = trainer.init_seed(jax.random.PRNGKey(0))
-    seed = seed.replace(agent=their_weights(trainer.agent, seed.agent, rec["weights"]))
+    start = rec["start"]
+    if start:  # re-synchronised: their whole state at episode `start`, their replay loaded
+        seed = seed.replace(agent=their_whole_state(trainer.agent, seed.agent, rec["state"]))
+        seed = seed.replace(buffer=load(trainer, seed.buffer, rec["held"]))
+    else:
+        seed = seed.replace(agent=their_weights(trainer.agent, seed.agent, rec["weights"]))
+    held = int(seed.buffer.size)
 
     def run(agent, buffer):
         """Trainer.episode's training half, episode after episode: our ε schedule and warm-up,
@@ -361,21 +459,55 @@ def replay(rec: dict, episodes: int, ou_values: bool, x64: bool):
             row = dict(train_reward=ret, epsilon=eps, gradient_steps=n, **losses)
             return (agent, buffer, episode + 1), row
 
-        init = (agent, buffer, jnp.zeros((), jnp.int32))
+        init = (agent, buffer, jnp.full((), start, jnp.int32))
         (agent, buffer, _), metrics = jax.lax.scan(body, init, None, length=episodes)
         return agent, buffer, metrics
 
     _, buffer, metrics = jax.jit(run)(seed.agent, seed.buffer)
     jax.effects_barrier()
-    size = int(buffer.size)
-    buffer = jax.device_get(buffer.data)
+    if bool(buffer.overflowed):
+        raise Problem("our replay's frame ring overflowed")
+    added = tapes.cursor["env"]  # every training step stores one transition (Platform)
+    if added > buffer.capacity:
+        raise Problem(f"ours stored {added} transitions, more than its replay holds")
+    slots = (held + np.arange(added)) % buffer.capacity  # what the replayed episodes stored
+    buffer = jax.tree.map(lambda a: np.asarray(a)[slots], jax.device_get(buffer.data))
     return dict(
         tapes=tapes,
         buffer=buffer,
-        size=size,
+        size=added,
         metrics=jax.device_get(metrics),
         from_env=lambda p: np.asarray(trainer.agent.from_env(jnp.asarray(p))),
     )
+
+
+def load(trainer, buffer, held: dict):
+    """Our empty replay with their transitions added, oldest first (their [kind, x] in [−1, 1]
+    units -> our kind and parameters in env units)."""
+    import jax.numpy as jnp
+
+    from pdgn_jax.learner.replay import Transition, add
+
+    n = len(held["reward"])
+    if n == 0:
+        return buffer
+    kind = jnp.asarray(held["action"][:, 0].astype(np.int32))[:, None]
+    f = buffer.frames.dtype
+    batch = Transition(
+        obs=jnp.asarray(held["obs"], f)[:, None, :],
+        action=kind,
+        kind=kind,
+        param=trainer.agent.to_env(jnp.asarray(held["action"][:, 1:], f))[:, None, :],
+        neighbors=jnp.zeros((n, 1, 0), jnp.int32),
+        neighbor_mask=jnp.zeros((n, 1, 0), bool),
+        reward=jnp.asarray(held["reward"], f)[:, None],
+        next_obs=jnp.asarray(held["next_obs"], f)[:, None, :],
+        terminal=jnp.asarray(held["terminal"] > 0.5),
+    )
+    buffer = add(buffer, batch, jnp.ones((n,), bool))
+    if bool(buffer.overflowed) or int(buffer.size) != n:
+        raise Problem(f"their {n} transitions do not fit our replay")
+    return buffer
 
 
 # ---------------------------------------------------------------------------------------------
@@ -461,7 +593,17 @@ def first_part(rec: dict, ours: dict, tol: float) -> list[str]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, default=400)
+    p.add_argument("--episodes", type=int, default=400, help="episodes replayed")
+    p.add_argument(
+        "--from-episode",
+        type=int,
+        nargs="+",
+        default=[0],
+        metavar="K",
+        help="re-synchronise: their run to episode K, then its whole state loaded into ours "
+        "(networks, Adam moments, OU process, replay) and the next --episodes replayed; "
+        "several K: one run of theirs, a replay from each",
+    )
     p.add_argument("--x64", action="store_true", help="our env in float64, as theirs computes")
     p.add_argument(
         "--ou-values",
@@ -476,17 +618,29 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         mpdqn, _ = enter(args, ("mpdqn", "gym_platform"))
-        rec = record(args.seed, args.episodes, mpdqn)
-        ours = replay(rec, args.episodes, args.ou_values, args.x64)
+        starts = sorted(set(args.from_episode))
+        if starts[0] < 0:
+            raise Problem(f"--from-episode {starts[0]}: episodes count from 0")
+        recs = record(args.seed, args.episodes, mpdqn, starts)
+        for rec in recs:
+            ours = replay(rec, args.episodes, args.ou_values, args.x64)
+            k = rec["start"]
+            print(
+                f"platform seed {args.seed}, episodes {k}-{k + args.episodes - 1}"
+                + (
+                    f" (their state at {k} loaded: {len(rec['held']['reward'])} transitions in "
+                    f"their replay, {rec['stored_before']} stored so far)"
+                    if k
+                    else ""
+                )
+                + f", our env in {'float64' if args.x64 else 'float32'}, OU "
+                + ("values" if args.ou_values else "normals")
+            )
+            for line in first_part(rec, ours, args.tol):
+                print(line)
     except Problem as e:
         print(f"pamdp_replay: {e}", file=sys.stderr)
         return 2
-    print(
-        f"platform seed {args.seed}, {args.episodes} episodes, our env in "
-        f"{'float64' if args.x64 else 'float32'}, OU {'values' if args.ou_values else 'normals'}"
-    )
-    for line in first_part(rec, ours, args.tol):
-        print(line)
     return 0
 
 

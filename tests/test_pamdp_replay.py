@@ -1,6 +1,7 @@
 """benchmarks/pamdp_replay.py, the parts that need neither torch nor the original checkouts: the
-recording RandomState hands out their numbers unchanged, and an env step's recorded normals
-become our env's (sub-step, [player, enemy]) rows and a jump's pair, or a one-line error."""
+recording RandomState hands out their numbers unchanged, an env step's recorded normals
+become our env's (sub-step, [player, enemy]) rows and a jump's pair, or a one-line error, and
+their replay index reads the transition ours holds in `their_slot`."""
 
 import importlib.util
 import sys
@@ -77,3 +78,52 @@ def test_an_env_steps_normals_become_our_envs_rows(script):
 def test_a_recording_our_env_cannot_replay_is_a_one_line_error(script, step, message):
     with pytest.raises(script.Problem, match=message):
         script.Tapes(_rec([step]), ou_values=False, max_substeps=4, jump_kinds={1, 2})
+
+
+def _their_ring(limit):
+    """Their RingBuffer (agents/memory/memory.py), as it stores and reads: append drops the
+    oldest once full (start moves on); index i reads data[(start + i) % limit]."""
+    ring = dict(data=[None] * limit, start=0, length=0)
+
+    def append(v):
+        if ring["length"] < limit:
+            ring["length"] += 1
+        else:
+            ring["start"] = (ring["start"] + 1) % limit
+        ring["data"][(ring["start"] + ring["length"] - 1) % limit] = v
+
+    return ring, append, lambda i: ring["data"][(ring["start"] + i) % limit]
+
+
+@pytest.mark.parametrize("stored", [3, 5, 12])
+def test_their_replay_index_reads_the_same_transition_from_ours(script, stored):
+    """Filled alike (before, at and after wrapping around), their index i and our slot
+    their_slot(i) hold the same transition: what the re-synchronised replay's batches need."""
+    import jax.numpy as jnp
+
+    from pdgn_jax.learner.replay import Transition, add, init_buffer
+
+    def transition(r):
+        f = jnp.float32
+        return Transition(
+            obs=jnp.full((1, 2), r, f), action=jnp.zeros(1, jnp.int32),
+            kind=jnp.zeros(1, jnp.int32), param=jnp.zeros((1, 1), f),
+            neighbors=jnp.zeros((1, 0), jnp.int32), neighbor_mask=jnp.zeros((1, 0), bool),
+            reward=jnp.full((1,), r, f), next_obs=jnp.full((1, 2), r + 0.5, f),
+            terminal=jnp.zeros((), bool),
+        )  # fmt: skip
+
+    ours = init_buffer(transition(0.0), capacity=5)
+    _, append, theirs = _their_ring(5)
+    for r in range(stored):  # one add at a time, as an episode stores its steps
+        append(float(r))
+        ours = add(ours, _batched(transition(float(r))), jnp.ones((1,), bool))
+    index = np.arange(min(stored, 5))
+    got = np.asarray(ours.data.reward)[np.asarray(script.their_slot(index, ours)), 0]
+    assert got.tolist() == [theirs(i) for i in index]
+
+
+def _batched(tree):
+    import jax
+
+    return jax.tree.map(lambda x: x[None], tree)
