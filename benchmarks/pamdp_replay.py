@@ -180,6 +180,7 @@ def record(seed: int, episodes: int, mpdqn, starts=(0,)) -> list[dict]:
                 state=a["state"],
                 start=start,
                 stored_before=a["stored"],
+                limit=limit,
                 held=_columns(held),
                 acts=[acts[i] for i in used],
                 steps=steps[a["steps"] : b["steps"]],
@@ -546,6 +547,10 @@ def first_part(rec: dict, ours: dict, tol: float) -> list[str]:
         if len(bad):
             first = min(first, int(bad[0]))
     out.append(f"first transition that parts: {first if first < n else 'none'} of {n}")
+    limit = rec.get("limit", np.inf)
+    if rec.get("stored_before", 0) + n > limit:
+        wrap = max(0, limit - rec["stored_before"])
+        out.append(f"their replay ({limit}) full: from transition {wrap} on, each drops its oldest")
     t = ours["tapes"]
     out.append(
         f"draws used by ours: acts {t.cursor['act']} of {len(t.u)}, env steps {t.cursor['env']} "
@@ -574,6 +579,11 @@ def first_part(rec: dict, ours: dict, tol: float) -> list[str]:
                 out.append(
                     f"  Q loss at update {j}: theirs {a:.6g}, ours {b:.6g} (rel {rel[j - 1]:.2g})"
                 )
+        edges = [e for e in (0, 100, 200, 300, 400, 600, 1000, 2000, 5000) if e < k] + [k]
+        spans = ", ".join(
+            f"{a + 1}-{b}: {rel[a:b].max():.2g}" for a, b in zip(edges[:-1], edges[1:])
+        )
+        out.append(f"  Q loss, largest relative difference by updates: {spans}")
         bad = np.flatnonzero(rel > 1e-3)
         out.append(
             f"updates: theirs {len(lt)}, ours {len(lo)}; Q loss first off by > 1e-3 relative at "
