@@ -44,13 +44,18 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 # The default suite on TEST_WORKERS pytest-xdist workers (0: in this process, one test at a time).
+# The workers (and the subprocesses tests start) share one JAX compilation cache, new for each
+# run and removed after it: a program compiled by one is loaded by the others (the suite's
+# wall time: 434 s against 586 s without, measured 2026-12-25); nothing outlives the run.
 TEST_WORKERS ?= 2
+with_jax_cache = cache=$$(mktemp -d) && JAX_COMPILATION_CACHE_DIR=$$cache $(1); \
+	status=$$?; rm -rf "$$cache"; exit $$status
 test: install
-	$(PY) -m pytest -q -n $(TEST_WORKERS)
+	$(call with_jax_cache,$(PY) -m pytest -q -n $(TEST_WORKERS))
 
 # Long end-to-end checks (learning on spread quick, …), excluded from `make test`.
 test-slow: install
-	$(PY) -m pytest -q -m slow
+	$(call with_jax_cache,$(PY) -m pytest -q -m slow)
 
 # P-DGN on ENV with the paper's table config, SEEDS seeds vmapped in one program.
 train: install
