@@ -45,8 +45,8 @@ install: $(STAMP)
 
 # The default suite on TEST_WORKERS pytest-xdist workers (0: in this process, one test at a time).
 # The workers (and the subprocesses tests start) share one JAX compilation cache, new for each
-# run and removed after it: a program compiled by one is loaded by the others (the suite's
-# wall time: 434 s against 586 s without, measured 2026-12-25); nothing outlives the run.
+# run and removed after it: a program compiled by one is loaded by the others (a clean clone
+# on an idle 2-core machine, 2026-12-25: 466 s against 556 s without); nothing outlives the run.
 TEST_WORKERS ?= 2
 with_jax_cache = cache=$$(mktemp -d) && JAX_COMPILATION_CACHE_DIR=$$cache $(1); \
 	status=$$?; rm -rf "$$cache"; exit $$status

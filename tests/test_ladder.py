@@ -12,7 +12,7 @@ from fixtures_runs import write_run  # pytest puts tests/ on sys.path
 from pdgn_jax.cli import main
 from pdgn_jax.commands.ladder import _record, ladder_plan
 from pdgn_jax.errors import UserError
-from pdgn_jax.report.ladder import build_ladder_report, make_ladder_report, share
+from pdgn_jax.report.ladder import build_ladder_report, curves_ylabel, make_ladder_report, share
 
 
 def ladder_dir(root):
@@ -84,6 +84,8 @@ def test_report_files_and_the_report_command(tmp_path, capsys):
     assert (tmp_path / "out" / "figures" / "ladder_curves.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "out" / "ladder_report.json").read_text())
     assert saved["rungs"][0]["learners"]["pdgn"]["value"] == pytest.approx([0.5, 0.8, 0.9])
+    # the curves are the runs' rewards, not g (they said "greedy g" over rewards of -45..-25)
+    assert saved["measure"] == "g" and curves_ylabel(saved) == "greedy reward, mean over seeds"
     assert make_ladder_report(root) == 0 and (root / "ladder_report.md").is_file()
 
 

@@ -136,6 +136,7 @@ def build_ladder_report(root) -> dict:
         "reference_names": list(references),
         "measure": "g" if references else label,
         "metric": column,
+        "metric_label": label,
         "target": target,
         "rungs": rungs,
         "comparisons": _comparisons(rungs),
@@ -348,6 +349,13 @@ def plot_ladder(report: dict, stem: Path) -> list[Path]:
     return save_figure(fig, stem)
 
 
+def curves_ylabel(report: dict) -> str:
+    """The curves are the runs' own evaluations (the metric, e.g. reward), not the share g that
+    the final numbers are turned into."""
+    label = report.get("metric_label") or report["metric"]
+    return f"greedy {label}, mean over seeds"
+
+
 def plot_ladder_curves(root, report: dict, stem: Path) -> list[Path]:
     """The greedy evaluations of every rung's learner(s) over training: one line per rung and
     learner, the mean over seeds (bands would hide each other; each rung's own report,
@@ -375,7 +383,7 @@ def plot_ladder_curves(root, report: dict, stem: Path) -> list[Path]:
             )
             i += 1
     ax.set_xlabel("Episode")
-    ax.set_ylabel(f"greedy {report['measure']}, mean over seeds")
+    ax.set_ylabel(curves_ylabel(report))
     ax.set_title(f"{_title(report)}: evaluations during training")
     ax.grid(alpha=0.3)
     fig.legend(loc="outside lower center", ncols=3, fontsize=8, frameon=False)
