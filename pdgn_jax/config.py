@@ -64,6 +64,10 @@ class TrainConfig:
     lr_actor_power: float = 1.0  # α_a(k) = α_a / (1 + k/κ)^1.0, so α_a/α_c → 0
     max_grad_norm: float = 10.0  # global-norm clipping; 0 disables (paper silent)
     gamma: float = 0.9
+    # TD targets n steps ahead: Σ_{j<m} γ^j r_{t+j} + γ^m·max_k Q′(o_{t+m}), m ≤ n cut at the
+    # episode's end and the newest stored step; 1 = Eq. 1's one-step target (the paper's).
+    # Uncorrected for the behaviour policy, as Rainbow's (replay.NStepTransition)
+    n_step: int = 1
     tau: float = 0.01  # soft target update after every gradient step (Bester: the Q-network's)
     tau_actor: float = 0.001  # Bester's agents only: the parameter network's τ (tau_actor_param)
 
@@ -164,7 +168,7 @@ class TrainConfig:
                 raise ConfigError(f"{f.name}={value} must be a finite number")
         positive = ["episodes", "epoch", "batch_size", "buffer_size", "eval_every"]
         positive += ["eval_episodes", "chunk_episodes", "ckpt_every", "ckpt_keep", "n_heads"]
-        positive += ["encoder_out", "conv_hidden", "replay_min_run"]
+        positive += ["encoder_out", "conv_hidden", "replay_min_run", "n_step"]
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}={getattr(self, name)} must be >= 1")

@@ -39,7 +39,7 @@ from pdgn_jax.learner.losses import (
 )
 from pdgn_jax.learner.networks import Actor, Critic, QNetwork, kaiming, neighbourhood, policy
 from pdgn_jax.learner.pass_through import configured, pass_through, squashed_offset
-from pdgn_jax.learner.replay import Transition
+from pdgn_jax.learner.replay import Transition, bootstrap
 from pdgn_jax.learner.schedules import optimizer, soft_update, step_sizes
 
 
@@ -168,13 +168,12 @@ class ParamAgent:
     # UPDATE
     def td_targets(self, state: ParamAgentState, batch: Transition) -> jax.Array:
         """y f[B, N] with the target networks on o′ and the *stored* graph C_t (the topological
-        stability constraint: one graph for both steps)."""
-
-        x, _ = self.parameters(
-            state.actor_target, batch.next_obs, batch.neighbors, batch.neighbor_mask
-        )
-        next_q = jnp.max(self.q_values(state.critic_target, batch.next_obs, x), axis=-1)
-        return td_target(batch.reward, batch.terminal, next_q, self.config.gamma)
+        stability constraint: one graph for both steps); n steps ahead, o_{t+m} with C_{t+m−1}
+        (replay.bootstrap)."""
+        next_obs, neighbors, mask, discount = bootstrap(batch, self.config.gamma)
+        x, _ = self.parameters(state.actor_target, next_obs, neighbors, mask)
+        next_q = jnp.max(self.q_values(state.critic_target, next_obs, x), axis=-1)
+        return td_target(batch.reward, batch.terminal, next_q, discount)
 
     def critic_loss(self, critic_params, batch: Transition, targets: jax.Array) -> jax.Array:
         q = self.q_values(critic_params, batch.obs, batch.param)  # [B, N, K]
@@ -313,8 +312,9 @@ class DQNAgent:
         return self.to_hybrid(action), action
 
     def loss(self, q_params, q_target, batch: Transition) -> jax.Array:
-        next_q = jnp.max(self.q.apply(q_target, batch.next_obs), axis=-1)
-        targets = td_target(batch.reward, batch.terminal, next_q, self.config.gamma)
+        next_obs, _, _, discount = bootstrap(batch, self.config.gamma)
+        next_q = jnp.max(self.q.apply(q_target, next_obs), axis=-1)
+        targets = td_target(batch.reward, batch.terminal, next_q, discount)
         q = self.q.apply(q_params, batch.obs)
         q_taken = jnp.take_along_axis(q, batch.action[..., None], axis=-1)[..., 0]
         return critic_loss(q_taken, targets)

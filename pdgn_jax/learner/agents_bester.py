@@ -27,7 +27,7 @@ from pdgn_jax.learner.exploration import epsilon_greedy
 from pdgn_jax.learner.losses import actor_objective, critic_loss, loss_row, td_target
 from pdgn_jax.learner.networks import MLP, Critic
 from pdgn_jax.learner.pass_through import pass_through
-from pdgn_jax.learner.replay import Transition
+from pdgn_jax.learner.replay import Transition, bootstrap
 from pdgn_jax.learner.schedules import optimizer, soft_update, step_sizes
 
 # torch.nn.init.kaiming_normal_(nonlinearity="relu"): N(0, 2/fan_in), not truncated (flax's
@@ -153,9 +153,10 @@ class BesterAgent:
     # UPDATE
     def critic_loss(self, critic_params, state: BesterState, batch: Transition) -> jax.Array:
         """Their Q loss: MSE (F.mse_loss) to r + γ·max_k Q′(s′, x′(s′))_k, both targets."""
-        next_x = self.parameters(state.actor_target, batch.next_obs)
-        next_q = jnp.max(self.q_values(state.critic_target, batch.next_obs, next_x), axis=-1)
-        targets = td_target(batch.reward, batch.terminal, next_q, self.config.gamma)
+        next_obs, _, _, discount = bootstrap(batch, self.config.gamma)
+        next_x = self.parameters(state.actor_target, next_obs)
+        next_q = jnp.max(self.q_values(state.critic_target, next_obs, next_x), axis=-1)
+        targets = td_target(batch.reward, batch.terminal, next_q, discount)
         q = self.q_values(critic_params, batch.obs, self.from_env(batch.param))
         q_taken = jnp.take_along_axis(q, batch.kind[..., None], axis=-1)[..., 0]
         return critic_loss(q_taken, targets)

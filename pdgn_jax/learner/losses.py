@@ -25,9 +25,12 @@ def td_target(
     """y = r + γ·max_k Q′(o′)_k, without the bootstrap on true terminations only (Eq. 1).
 
     reward f[B, N], terminal bool[B], next_q_max f[B, N] -> f[B, N] (no gradient). Time-limit
-    ends are not terminal: they bootstrap from the stored pre-reset o′.
+    ends are not terminal: they bootstrap from the stored pre-reset o′. `gamma` is a scalar, or
+    f[B] per transition (an n-step return's γ^m, replay.NStepTransition).
     """
     not_done = 1.0 - terminal.astype(reward.dtype)[:, None]
+    if jnp.ndim(gamma) == 1:
+        gamma = gamma[:, None]
     return jax.lax.stop_gradient(reward + gamma * not_done * next_q_max)
 
 

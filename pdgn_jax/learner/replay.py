@@ -51,6 +51,23 @@ OBSERVATIONS = ("obs", "next_obs")  # kept in `frames`; the other fields slot by
 
 
 @struct.dataclass
+class NStepTransition(Transition):
+    """A sampled transition whose TD target looks up to n steps ahead (`sample` with n_step > 1).
+
+    From slot t on, the steps t, t+1, ..., t+m−1 (m ≤ n) are the stored steps that continue o_t's
+    run of frames (each one's o is bitwise the o′ before it: the same episode), stopping after a
+    terminal step and at the newest stored step. `reward` is Σ_{j<m} γ^j r_{t+j}, `terminal` is
+    step t+m−1's, and the target bootstraps from o_{t+m} (that step's o′) with step t+m−1's graph,
+    discounted by γ^m. `next_obs` stays o_{t+1}: TRR's G(o_{t+1}, C_t) is one step ahead.
+    """
+
+    bootstrap_obs: jax.Array  # f[N, obs_dim]  o_{t+m}
+    bootstrap_neighbors: jax.Array  # i32[N, Kn]  C_{t+m−1}
+    bootstrap_mask: jax.Array  # bool[N, Kn]
+    discount: jax.Array  # f  γ^m
+
+
+@struct.dataclass
 class ReplayBuffer:
     frames: jax.Array  # f[F, N, obs_dim]: the observations, a ring of F frames
     # i32[capacity]: the count of each slot's o frame, modulo _period(F) (a multiple of F), so
@@ -195,7 +212,57 @@ def _transitions(buffer: ReplayBuffer, index: jax.Array) -> Transition:
     )
 
 
-def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Transition:
-    """`batch_size` transitions uniformly with replacement from the filled slots (O(batch))."""
+def n_step_transitions(buffer: ReplayBuffer, index: jax.Array, n: int, gamma) -> NStepTransition:
+    """The slots `index` i32[B] with their n-step returns and bootstrap points (NStepTransition).
+
+    A stored step continues the step before it exactly when its o frame is the one after that
+    step's o frame (`add` shares o′ and the next o only when they hold the same bits), so the
+    frame stamps alone say where an episode goes on, whichever schedule stored it."""
+    cap, period = buffer.capacity, _period(buffer.num_frames)
+    first = _transitions(buffer, index)
+    offsets = jnp.arange(n, dtype=jnp.int32)
+    slots = (index[:, None] + offsets) % cap  # [B, n]
+    stamps = buffer.obs_frame[slots]
+    continues = (stamps[:, 1:] - stamps[:, :-1]) % period == 1  # step j's o is step j−1's o′
+    terminal = buffer.slots["terminal"][slots]
+    ahead = (buffer.position - 1 - index) % cap  # stored steps newer than slot t
+    link = continues & ~terminal[:, :-1] & (offsets[1:] <= ahead[:, None])
+    inside = jnp.concatenate(
+        [jnp.ones((index.shape[0], 1), bool), jnp.cumprod(link, axis=1).astype(bool)], axis=1
+    )  # [B, n]: step t+j is in t's n-step return
+    m = jnp.sum(inside, axis=1, dtype=jnp.int32)
+    last = jnp.take_along_axis(slots, (m - 1)[:, None], axis=1)[:, 0]
+    reward = buffer.slots["reward"][slots]  # [B, n, N]
+    weight = jnp.where(inside, gamma ** offsets.astype(reward.dtype), 0.0).astype(reward.dtype)
+    at = (buffer.obs_frame[last] + 1) % buffer.num_frames  # o′ of step t+m−1
+    return NStepTransition(
+        **vars(first)
+        | {
+            "reward": jnp.sum(weight[..., None] * reward, axis=1),
+            "terminal": buffer.slots["terminal"][last],
+        },
+        bootstrap_obs=buffer.frames[at],
+        bootstrap_neighbors=buffer.slots["neighbors"][last].astype(jnp.int32),
+        bootstrap_mask=buffer.slots["neighbor_mask"][last],
+        discount=(gamma ** m.astype(reward.dtype)).astype(reward.dtype),
+    )
+
+
+def sample(
+    buffer: ReplayBuffer, key: jax.Array, batch_size: int, n_step: int = 1, gamma=None
+) -> Transition:
+    """`batch_size` transitions uniformly with replacement from the filled slots (O(batch));
+    with n_step > 1, each with its n-step return at discount `gamma` (NStepTransition)."""
     index = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
-    return _transitions(buffer, index)
+    if n_step == 1:
+        return _transitions(buffer, index)
+    return n_step_transitions(buffer, index, n_step, gamma)
+
+
+def bootstrap(batch: Transition, gamma):
+    """Where the TD target of `batch` bootstraps -> (o′, its graph, neighbour mask, discount):
+    o_{t+1} with C_t and γ for a one-step transition, NStepTransition's point and γ^m for one
+    sampled n steps ahead."""
+    if isinstance(batch, NStepTransition):
+        return batch.bootstrap_obs, batch.bootstrap_neighbors, batch.bootstrap_mask, batch.discount
+    return batch.next_obs, batch.neighbors, batch.neighbor_mask, gamma

@@ -134,7 +134,9 @@ def gradient_step(trainer, agent, buffer, keys, ready):
     c, agent_impl = trainer.config, trainer.agent
     return jax.lax.cond(
         ready,
-        lambda: agent_impl.update(agent, sample(buffer, k_sample, c.batch_size), k_update),
+        lambda: agent_impl.update(
+            agent, sample(buffer, k_sample, c.batch_size, c.n_step, c.gamma), k_update
+        ),
         lambda: (agent, {k: jnp.full((), jnp.nan, jnp.float32) for k in LOSS_KEYS}),
     )
 
