@@ -3,6 +3,11 @@ PYTHON_GIVEN := $(filter command line environment environment override,$(origin 
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
+# PY is the venv's own interpreter, not a setting: given on the command line it would make the
+# venv look like another Python's, and the install recipe would remove it.
+ifeq ($(origin PY),command line)
+$(error PY=$(PY) cannot be set: it is $$(VENV)/bin/python; give PYTHON= (the Python that builds the venv) or VENV=)
+endif
 PIP    := $(PY) -m pip
 PDGN   := $(VENV)/bin/pdgn
 

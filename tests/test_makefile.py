@@ -67,6 +67,16 @@ def test_install_refuses_a_python_that_does_not_run(tmp_path, venv_311):
     assert (venv_311 / "bin" / "python").exists()
 
 
+def test_py_on_the_command_line_is_refused_before_the_venv_is_touched(tmp_path, venv_311):
+    """PY is derived from VENV; a PY given by hand used to make the venv look like another
+    Python's, and the install recipe removed it. Run for real: make stops, the venv stays."""
+    for target in ("install", "test"):
+        done = make_install(venv_311, f"PY={tmp_path / 'nope'}", dry=False, target=target)
+        assert done.returncode != 0
+        assert "cannot be set: it is $(VENV)/bin/python; give PYTHON=" in done.stderr
+        assert (venv_311 / "bin" / "python").exists() and (venv_311 / ".installed").exists()
+
+
 def test_install_cuda_adds_the_cuda_build_of_the_pinned_jax(tmp_path, venv_311):
     """jax[cuda12] under constraints.txt is the pinned jax's CUDA build (its extra pins the
     plugin to that version); CUDA=13 picks the other build; the venv itself is left as it is."""
