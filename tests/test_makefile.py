@@ -125,3 +125,13 @@ def test_install_hybrid_builds_its_own_venv_and_install_never_does(tmp_path):
         )
         plain += make_install(tmp_path / "new", f"HYBRID_VENV={hybrid}", target=target).stdout
         assert str(hybrid) not in plain and "pamdp_hybrid" not in plain and "torch" not in plain
+
+
+def test_the_default_suite_adds_its_xla_level_to_the_users_flags_and_nothing_else_does(venv_311):
+    """`make test` compiles at XLA:CPU's backend level 1 (the Makefile says why), appended to the
+    caller's own XLA_FLAGS; TEST_XLA_FLAGS= runs it at XLA's default; test-slow never adds it."""
+    level = "--xla_backend_optimization_level=1"
+    suite = make_install(venv_311, target="test").stdout
+    assert f'XLA_FLAGS="$XLA_FLAGS {level}"' in suite and "-m pytest -q -n 2" in suite
+    assert level not in make_install(venv_311, "TEST_XLA_FLAGS=", target="test").stdout
+    assert level not in make_install(venv_311, target="test-slow").stdout
