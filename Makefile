@@ -56,12 +56,11 @@ install: $(STAMP)
 # TEST_XLA_FLAGS= gives XLA's default): compiling is most of the suite's time, and the tests
 # check our programs, not LLVM's optimiser. A clean clone on this 2-core machine, 2026-12-25:
 # 490 s at level 1 against 534-604 s at the default (all 673 pass at both). Level 0 was faster
-# (433 s) but not the same program: the unicycle flock's centroid ended 7.5 m from the rally
-# point (under 3 m at level 1; at the default 1.0 m, 1.0-2.5 m with its start moved by 1e-6 to
-# 1e-3: a chaotic rollout) and the lock-step
-# chunk's ε differed from the per-episode chunk's by an ulp. Tests against recorded numbers keep
-# their tolerances; bitwise tests compare two runs under the same flags (their subprocesses that
-# set XLA_FLAGS run at the default level). `make test-slow` and every other target: the default.
+# (433 s) but not the same program: the lock-step chunk's ε differed from the per-episode
+# chunk's by an ulp (a bitwise test across the two programs), and the unicycle flock's one
+# start ended 7.5 m from its rally point (a chaotic rollout: that test now reads 16 starts).
+# Tests against recorded numbers keep their tolerances; bitwise tests compare two runs under the
+# same flags (their subprocesses that set XLA_FLAGS run at the default level). `make test-slow` and every other target: the default.
 TEST_WORKERS ?= 2
 TEST_XLA_FLAGS ?= --xla_backend_optimization_level=1
 with_jax_cache = cache=$$(mktemp -d) && JAX_COMPILATION_CACHE_DIR=$$cache $(1); \

@@ -409,24 +409,32 @@ def test_unicycle_turns_towards_the_desired_velocity():
 
 def test_unicycle_flock_rallies_within_bounds():
     """N = 20 UAVs spawned in a 10 m box, random headings at v_min, rally 25 m away for 20 s:
-    speeds stay in [v_min, v_max] and the flock ends up circling the rally point (they cannot
-    hover), at least 75 % of the agent-steps of the last 5 s within 5 m of it."""
+    speeds stay in [v_min, v_max] and the flocks end up circling the rally point (they cannot
+    hover). The rollout is chaotic (an ulp moves a flock's end by metres), so the rally is read
+    over 16 starts, not one: over the last 5 s, on average > 80 % of the agent-steps within 5 m
+    of it (none below 50 %), and the flock's centre at most 2.5 m from it in the median start.
+    (Measured here, 2026-12-25, at XLA:CPU backend levels 0, 1 and the default: 89-90 %, the
+    lowest start 65-81 %, medians 1.5-2.0 m. The one start this test used to read, with a 3 m
+    bound on its centre, passed at the default level and failed at level 0 (7.5 m); 1-2 of
+    these 16 exceed 3 m at every level.)"""
     rng = np.random.default_rng(0)
-    pos = jnp.asarray(rng.uniform(0, 10, (20, 2)), jnp.float32)
-    heading = jnp.asarray(rng.uniform(-np.pi, np.pi, 20), jnp.float32)
+    pos = jnp.asarray(rng.uniform(0, 10, (16, 20, 2)), jnp.float32)
+    heading = jnp.asarray(rng.uniform(-np.pi, np.pi, (16, 20)), jnp.float32)
     goal = np.array([25.0, 20.0], np.float32)
-    traj = fl.rollout_unicycle(
-        pos, jnp.full(20, 5.0), heading, NO_OBS_C, NO_OBS_R, jnp.asarray(goal), jnp.zeros(2),
-        num_steps=400,
-    )  # fmt: skip
-    ps, vs = np.asarray(traj.pos), np.asarray(traj.vel)
+    rollout = functools.partial(fl.rollout_unicycle, num_steps=400)
+    traj = jax.vmap(
+        lambda p, h: rollout(p, jnp.full(20, 5.0), h, NO_OBS_C, NO_OBS_R, jnp.asarray(goal),
+                             jnp.zeros(2))
+    )(pos, heading)  # fmt: skip
+    ps, vs = np.asarray(traj.pos), np.asarray(traj.vel)  # [start, step, agent, 2]
     speed = np.linalg.norm(vs, axis=-1)
     assert speed.min() >= 5.0 - 1e-4 and speed.max() <= 10.0 + 1e-4
-    step = np.linalg.norm(np.diff(ps, axis=0), axis=-1)
-    np.testing.assert_allclose(step, speed[1:] * 0.05, rtol=1e-3, atol=1e-5)
-    late = np.linalg.norm(ps[-100:] - goal, axis=-1)
-    assert (late < 5.0).mean() > 0.75
-    assert np.linalg.norm(ps[-100:].mean(1) - goal, axis=-1).max() < 3.0
+    step = np.linalg.norm(np.diff(ps, axis=1), axis=-1)
+    np.testing.assert_allclose(step, speed[:, 1:] * 0.05, rtol=1e-3, atol=1e-5)
+    within = (np.linalg.norm(ps[:, -100:] - goal, axis=-1) < 5.0).mean(axis=(1, 2))
+    assert within.mean() > 0.8 and within.min() > 0.5, within
+    centre = np.linalg.norm(ps[:, -100:].mean(2) - goal, axis=-1).max(axis=1)
+    assert np.median(centre) < 2.5, centre
 
 
 @pytest.mark.slow
