@@ -60,7 +60,8 @@ install: $(STAMP)
 # chunk's by an ulp (a bitwise test across the two programs), and the unicycle flock's one
 # start ended 7.5 m from its rally point (a chaotic rollout: that test now reads 16 starts).
 # Tests against recorded numbers keep their tolerances; bitwise tests compare two runs under the
-# same flags (their subprocesses that set XLA_FLAGS run at the default level). `make test-slow` and every other target: the default.
+# same flags (their subprocesses that set XLA_FLAGS run at the default level). `make test-slow`
+# and every other target: the default.
 TEST_WORKERS ?= 2
 TEST_XLA_FLAGS ?= --xla_backend_optimization_level=1
 with_jax_cache = cache=$$(mktemp -d) && JAX_COMPILATION_CACHE_DIR=$$cache $(1); \
