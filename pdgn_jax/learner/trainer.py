@@ -306,10 +306,11 @@ class Trainer:
 
         The batches are drawn first (the same draws as sampling before each step), so that with
         `seed_axis = "map"` only the updates, not the buffer, go through the per-seed loop."""
+        hparams = hparams or {}
         keys = jax.vmap(jax.random.split)(jax.random.split(key, self.config.epoch))
-        c = self.bound(hparams or {}).config  # the lane's γ (n-step returns)
+        c = self.bound(hparams).config  # the lane's γ (n-step returns)
         batches = jax.vmap(lambda k: sample(buffer, k, c.batch_size, c.n_step, c.gamma))(keys[:, 0])
-        agent_state, losses = self._updates(agent_state, batches, keys[:, 1], hparams or {})
+        agent_state, losses = self._updates(agent_state, batches, keys[:, 1], hparams)
         return agent_state, jax.tree.map(jnp.mean, losses)
 
     def _scan_updates(self, agent_state, batches: Transition, keys: jax.Array, hparams: dict):
